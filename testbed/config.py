@@ -1,0 +1,176 @@
+"""Typed configuration: TOML tables -> frozen dataclasses, with clear errors.
+
+Every error names the dotted key and the expected form, e.g.
+``controller.k_ct: expected a number, got 'fast'``. Unknown keys are errors
+too (a typo must not silently fall back to a default).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+import types
+import typing
+from typing import Any, TypeVar
+
+T = TypeVar("T")
+
+
+class ConfigError(ValueError):
+    """A configuration value or key is wrong; the message names the key."""
+
+
+def _describe(tp: Any) -> str:
+    if tp is float:
+        return "a number"
+    if tp is int:
+        return "an integer"
+    if tp is bool:
+        return "true or false"
+    if tp is str:
+        return "a string"
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        return "one of " + ", ".join(repr(a) for a in typing.get_args(tp))
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"an array of {_describe(args[0])}"
+        return f"an array of {len(args)} values ({', '.join(_describe(a) for a in args)})"
+    if origin is dict:
+        return f"a table of {_describe(typing.get_args(tp)[1])}"
+    if origin in (typing.Union, types.UnionType):
+        return " or ".join(_describe(a) for a in typing.get_args(tp))
+    if dataclasses.is_dataclass(tp):
+        return f"a table ({tp.__name__})"
+    return repr(tp)
+
+
+def convert(tp: Any, value: Any, path: str) -> Any:
+    """Check and convert ``value`` to type ``tp``; raise ConfigError naming ``path``."""
+
+    def bad() -> typing.NoReturn:
+        raise ConfigError(f"{path}: expected {_describe(tp)}, got {value!r}")
+
+    if tp is Any:
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            bad()
+        if not math.isfinite(float(value)):
+            bad()
+        return float(value)
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            bad()
+        return value
+    if tp is bool:
+        if not isinstance(value, bool):
+            bad()
+        return value
+    if tp is str:
+        if not isinstance(value, str):
+            bad()
+        return value
+    origin = typing.get_origin(tp)
+    if origin is typing.Literal:
+        if value not in typing.get_args(tp):
+            bad()
+        return value
+    if origin in (typing.Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return convert(a, value, path)
+            except ConfigError:
+                pass
+        bad()
+    if origin is tuple:
+        if not isinstance(value, (list, tuple)):
+            bad()
+        args = typing.get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(convert(args[0], v, f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            bad()
+        return tuple(convert(a, v, f"{path}[{i}]") for i, (a, v) in enumerate(zip(args, value)))
+    if origin is dict:
+        if not isinstance(value, dict):
+            bad()
+        vt = typing.get_args(tp)[1]
+        return {k: convert(vt, v, f"{path}.{k}") for k, v in value.items()}
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if not isinstance(value, dict):
+            bad()
+        return build(tp, value, path)  # type: ignore[type-var]
+    raise TypeError(f"{path}: unsupported config type {tp!r}")
+
+
+def build(cls: type[T], data: dict[str, Any], path: str = "") -> T:
+    """Build dataclass ``cls`` from a TOML table, defaults filling the gaps."""
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    prefix = f"{path}." if path else ""
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"{prefix}{unknown[0]}: unknown key; expected one of {', '.join(sorted(fields))}"
+        )
+    kwargs: dict[str, Any] = {}
+    for name, f in fields.items():
+        if name in data:
+            kwargs[name] = convert(hints[name], data[name], f"{prefix}{name}")
+        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
+            raise ConfigError(f"{prefix}{name}: missing; expected {_describe(hints[name])}")
+    try:
+        return cls(**kwargs)
+    except ConfigError:
+        raise
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{path or cls.__name__}: {exc}") from None
+
+
+def parse_value(text: str) -> Any:
+    """Parse a ``--set`` right-hand side as TOML (``2.0``, ``"raw"``, ``[1, 2]``).
+
+    Bare words that are not valid TOML are taken as strings (``raw``).
+    """
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``a.b.c=value`` overrides to a nested dict (returns a new dict)."""
+    import copy
+
+    out = copy.deepcopy(data)
+    for item in overrides:
+        if "=" not in item:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. controller.k_ct=2.0")
+        key, _, text = item.partition("=")
+        parts = key.strip().split(".")
+        node: Any = out
+        for i, part in enumerate(parts[:-1]):
+            if isinstance(node, list):
+                try:
+                    node = node[int(part)]
+                    continue
+                except (ValueError, IndexError):
+                    raise ConfigError(f"{'.'.join(parts[: i + 1])}: no such list index") from None
+            nxt = node.setdefault(part, {})
+            if not isinstance(nxt, (dict, list)):
+                raise ConfigError(f"{'.'.join(parts[: i + 1])}: is a value, not a table")
+            node = nxt
+        if isinstance(node, list):
+            raise ConfigError(f"{key}: cannot set a list element by index here")
+        node[parts[-1]] = parse_value(text.strip())
+    return out

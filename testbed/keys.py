@@ -1,0 +1,128 @@
+"""Every Zenoh key expression of the system, built in one place.
+
+A run id namespaces a whole trial so several runs can share a network.
+The README's key table is generated from :data:`KEY_TABLE`.
+"""
+
+from __future__ import annotations
+
+import re
+
+ROOT = "tb"
+_CHUNK = re.compile(r"^[A-Za-z0-9_.\-]+$")
+
+
+def _check(chunk: str, what: str) -> str:
+    if not _CHUNK.match(chunk):
+        raise ValueError(f"{what} {chunk!r} must match [A-Za-z0-9_.-]+ (one key chunk)")
+    return chunk
+
+
+def run_prefix(run: str) -> str:
+    return f"{ROOT}/{_check(run, 'run id')}"
+
+
+def truth(run: str) -> str:
+    return f"{run_prefix(run)}/plant/truth"
+
+
+def plate(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/plant/robot/{robot_id}/plate"
+
+
+def plant_odom(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/plant/robot/{robot_id}/odom"
+
+
+def wheels(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/robot/{robot_id}/wheels"
+
+
+def force(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/robot/{robot_id}/force"
+
+
+def odom(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/robot/{robot_id}/odom"
+
+
+def cmd(run: str, robot_id: int) -> str:
+    return f"{run_prefix(run)}/robot/{robot_id}/cmd"
+
+
+def tracked(run: str, body: str) -> str:
+    return f"{run_prefix(run)}/tracker/{_check(body, 'body name')}"
+
+
+def status(run: str) -> str:
+    return f"{run_prefix(run)}/controller/status"
+
+
+def events(run: str) -> str:
+    return f"{run_prefix(run)}/events"
+
+
+def impair(run: str) -> str:
+    return f"{run_prefix(run)}/admin/impair"
+
+
+def link_stats(run: str, node: str) -> str:
+    return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/links"
+
+
+def alive(run: str, node: str) -> str:
+    return f"{run_prefix(run)}/alive/{_check(node, 'node name')}"
+
+
+def everything(run: str) -> str:
+    return f"{run_prefix(run)}/**"
+
+
+KEY_TABLE: list[tuple[str, str, str, str]] = [
+    # (key, message, publisher, subscribers)
+    ("tb/<run>/plant/truth", "TruthState", "plant", "tracker, recorder"),
+    ("tb/<run>/plant/robot/<id>/plate", "PlateForce", "plant", "robot_<id>"),
+    ("tb/<run>/plant/robot/<id>/odom", "Odometry", "plant", "robot_<id>"),
+    ("tb/<run>/robot/<id>/wheels", "WheelCommand", "robot_<id>", "plant"),
+    ("tb/<run>/robot/<id>/force", "ForceReading", "robot_<id>", "controller"),
+    ("tb/<run>/robot/<id>/odom", "Odometry", "robot_<id>", "controller"),
+    ("tb/<run>/robot/<id>/cmd", "VelocityCommand | HolonomicCommand", "controller", "robot_<id>"),
+    ("tb/<run>/tracker/<body>", "TrackedPose", "tracker", "controller"),
+    ("tb/<run>/controller/status", "ControllerStatus", "controller", "launcher, recorder"),
+    ("tb/<run>/events", "RunEvent", "launcher, any node", "recorder"),
+    ("tb/<run>/admin/impair", "ImpairmentUpdate", "testbed inject", "every node"),
+    ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
+    ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),
+]
+
+
+def keyexpr_matches(pattern: str, key: str) -> bool:
+    """Zenoh key-expression semantics for the simulation driver and link rules.
+
+    ``*`` matches exactly one chunk, ``**`` zero or more chunks; a chunk may
+    also contain ``*`` as a wildcard within it (``robot_*``).
+
+    >>> keyexpr_matches("tb/*/robot/**", "tb/r1/robot/1/cmd")
+    True
+    >>> keyexpr_matches("tb/*/robot/*/cmd", "tb/r1/robot/1/force")
+    False
+    """
+    return _match(pattern.split("/"), key.split("/"))
+
+
+def _match(p: list[str], k: list[str]) -> bool:
+    if not p:
+        return not k
+    head = p[0]
+    if head == "**":
+        return any(_match(p[1:], k[i:]) for i in range(len(k) + 1))
+    if not k:
+        return False
+    if head == "*" or head == k[0] or ("*" in head and _glob(head, k[0])):
+        return _match(p[1:], k[1:])
+    return False
+
+
+def _glob(pattern: str, chunk: str) -> bool:
+    rx = "^" + ".*".join(re.escape(part) for part in pattern.split("*")) + "$"
+    return re.match(rx, chunk) is not None

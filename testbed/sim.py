@@ -1,0 +1,155 @@
+"""The deterministic simulation driver: every node in one process.
+
+A virtual clock and an event heap; each published message is encoded, run
+through the same :class:`~testbed.impair.LinkTable` as under Zenoh, and
+decoded at its delivery time. Ties are broken by insertion order, so a run
+is a pure function of the nodes, the scenario and the seed.
+"""
+
+from __future__ import annotations
+
+import heapq
+import logging
+from collections.abc import Callable, Iterable
+from typing import Any, Protocol
+
+from testbed.codec import DecodeError, decode, encode
+from testbed.impair import LinkTable
+from testbed.keys import keyexpr_matches
+from testbed.node import Node, Out
+
+log = logging.getLogger(__name__)
+
+_DELIVER, _TIMER, _CALL = 0, 1, 2
+
+
+class Sink(Protocol):
+    """What the driver tells a recorder: every publish and link decision."""
+
+    def on_publish(self, key: str, payload: bytes, msg: Any, sender: str, now_ns: int) -> None: ...
+
+    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None: ...
+
+
+class SimDriver:
+    """Runs nodes on a virtual clock; ``now_ns`` starts at ``start_ns``."""
+
+    def __init__(self, nodes: Iterable[Node], links: LinkTable, sink: Sink | None = None,
+                 start_ns: int = 0) -> None:
+        self.nodes: dict[str, Node] = {}
+        for n in nodes:
+            if n.name in self.nodes:
+                raise ValueError(f"two nodes named {n.name!r}")
+            self.nodes[n.name] = n
+        self.links = links
+        self.sink = sink
+        if sink is not None:
+            links.hook = sink.on_decision
+            for lk in links.links.values():
+                lk.hook = sink.on_decision
+        self.now_ns = start_ns
+        self._heap: list[tuple[int, int, int, Any]] = []
+        self._counter = 0
+        self._routes: dict[str, list[Node]] = {}
+        self._subs = {name: n.subscriptions() for name, n in self.nodes.items()}
+        self.events_processed = 0
+        self.dead: set[str] = set()
+        self._started = False
+
+    # -- scheduling ------------------------------------------------------
+    def _push(self, t_ns: int, kind: int, item: Any) -> None:
+        self._counter += 1
+        heapq.heappush(self._heap, (t_ns, self._counter, kind, item))
+
+    def call_at(self, t_ns: int, fn: Callable[[int], list[Out] | None], sender: str = "driver") -> None:
+        """Schedule ``fn(now_ns)`` (e.g. a scenario event); its outputs are published."""
+        self._push(t_ns, _CALL, (fn, sender))
+
+    def kill(self, name: str) -> None:
+        """Stop a node now (its timers and deliveries cease) and tell watchers."""
+        self.dead.add(name)
+        for other in self.nodes.values():
+            if other.name not in self.dead and name in other.watched_peers():
+                self._publish(other.name, other.on_peer(name, False, self.now_ns))
+
+    def _receivers(self, key: str) -> list[Node]:
+        r = self._routes.get(key)
+        if r is None:
+            r = [self.nodes[n] for n, pats in self._subs.items()
+                 if any(keyexpr_matches(p, key) for p in pats)]
+            self._routes[key] = r
+        return r
+
+    def _publish(self, sender: str, outs: list[Out] | None) -> None:
+        if not outs:
+            return
+        for key, msg in outs:
+            payload = encode(msg)
+            if self.sink is not None:
+                self.sink.on_publish(key, payload, msg, sender, self.now_ns)
+            for node in self._receivers(key):
+                if node.name in self.dead:
+                    continue
+                link = self.links.link(sender, node.name, key)
+                for at_ns, data in link.submit(self.now_ns, key, payload):
+                    self._push(at_ns, _DELIVER, (node, key, data))
+
+    def publish(self, sender: str, outs: list[Out]) -> None:
+        """Inject messages from outside the nodes (tests, scripted events)."""
+        self._publish(sender, outs)
+
+    def start(self) -> None:
+        if self._started:
+            return
+        self._started = True
+        for node in self.nodes.values():
+            for t in node.timers():
+                self._push(self.now_ns + t.phase_ns, _TIMER, (node, t))
+        for node in self.nodes.values():
+            self._publish(node.name, node.on_start(self.now_ns))
+
+    # -- running -----------------------------------------------------------
+    def step(self) -> bool:
+        """Process one event; False when nothing is left."""
+        if not self._heap:
+            return False
+        t_ns, _, kind, item = heapq.heappop(self._heap)
+        self.now_ns = t_ns
+        self.events_processed += 1
+        if kind == _DELIVER:
+            node, key, data = item
+            if node.name in self.dead:
+                return True
+            try:
+                msg = decode(data)
+            except DecodeError as exc:
+                node.decode_errors += 1
+                log.warning("%s: dropped malformed message on %s: %s", node.name, key, exc)
+                return True
+            self._publish(node.name, node.on_message(key, msg, t_ns))
+        elif kind == _TIMER:
+            node, timer = item
+            if node.name in self.dead:
+                return True
+            self._push(t_ns + timer.period_ns, _TIMER, (node, timer))
+            self._publish(node.name, node.on_timer(timer.name, t_ns))
+        else:
+            fn, sender = item
+            self._publish(sender, fn(t_ns))
+        return True
+
+    def run_until(self, t_end_ns: int, stop: Callable[[], bool] | None = None) -> int:
+        """Run events with time < ``t_end_ns`` (or until ``stop()``); returns now."""
+        self.start()
+        while self._heap and self._heap[0][0] < t_end_ns:
+            self.step()
+            if stop is not None and stop():
+                break
+        else:
+            self.now_ns = max(self.now_ns, t_end_ns)
+        return self.now_ns
+
+    def stop(self) -> None:
+        for node in self.nodes.values():
+            if node.name not in self.dead:
+                self._publish(node.name, node.on_stop(self.now_ns))

@@ -1,0 +1,1 @@
+"""Transports: the Zenoh driver (one process per node) lives in ``zenoh.py``."""

@@ -1,0 +1,319 @@
+"""The Zenoh driver: one node per OS process, wall clock, one event loop.
+
+This is the only module of the project that imports ``zenoh``.
+
+Zenoh callbacks run on Zenoh's threads; they only stamp the arrival time and
+hand the sample to a queue. The main thread owns the node: it applies the
+link impairment (the same :class:`~testbed.impair.LinkTable` as the
+simulation driver), holds delayed messages in a heap, fires timers, and
+publishes what the node returns. The sender's node name travels in the
+Zenoh attachment so the receiver can pick the directed link.
+"""
+
+from __future__ import annotations
+
+import heapq
+import json
+import logging
+import queue
+import signal
+import sys
+import threading
+import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from typing import Any
+
+import zenoh
+
+from testbed import keys
+from testbed.codec import DecodeError, decode, encode
+from testbed.config import ConfigError
+from testbed.impair import LinkTable, profile_from_dict
+from testbed.messages import ImpairmentUpdate, LinkStats
+from testbed.node import Node, Out
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True, slots=True)
+class ZenohArgs:
+    """The shared Zenoh flags of every process (as zenoh-python's examples)."""
+
+    mode: str = "peer"
+    connect: tuple[str, ...] = ()
+    listen: tuple[str, ...] = ()
+    config: str | None = None
+    scouting: bool = False
+
+
+def add_zenoh_args(parser: Any) -> None:
+    """Add ``--mode --connect --listen --config`` to an argparse parser."""
+    g = parser.add_argument_group("zenoh")
+    g.add_argument("--mode", choices=["peer", "client", "router"], default="peer")
+    g.add_argument("--connect", "-e", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to connect to, e.g. tcp/127.0.0.1:7447 (repeatable)")
+    g.add_argument("--listen", "-l", action="append", default=[], metavar="ENDPOINT",
+                   help="endpoint to listen on (repeatable)")
+    g.add_argument("--config", "-c", default=None, help="Zenoh JSON5 config file")
+    g.add_argument("--scouting", action="store_true",
+                   help="enable multicast scouting (off by default: explicit endpoints)")
+
+
+def zenoh_args_from(ns: Any) -> ZenohArgs:
+    return ZenohArgs(ns.mode, tuple(ns.connect), tuple(ns.listen), ns.config, ns.scouting)
+
+
+def make_config(za: ZenohArgs) -> zenoh.Config:
+    conf = zenoh.Config.from_file(za.config) if za.config else zenoh.Config()
+    conf.insert_json5("mode", json.dumps(za.mode))
+    if za.connect:
+        conf.insert_json5("connect/endpoints", json.dumps(list(za.connect)))
+    if za.listen:
+        conf.insert_json5("listen/endpoints", json.dumps(list(za.listen)))
+    if not za.scouting:
+        conf.insert_json5("scouting/multicast/enabled", "false")
+        conf.insert_json5("scouting/gossip/enabled", "true")
+    return conf
+
+
+@contextmanager
+def open_session(za: ZenohArgs) -> Iterator[zenoh.Session]:
+    """A Zenoh session that is always closed (an open one hangs the exit)."""
+    session = zenoh.open(make_config(za))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+@dataclass
+class _Inbox:
+    q: queue.SimpleQueue[tuple[int, str, bytes, str]] = field(default_factory=queue.SimpleQueue)
+
+    def callback(self, sample: zenoh.Sample) -> None:
+        # Keep this short: it runs on Zenoh's thread and holds the GIL.
+        att = sample.attachment
+        sender = att.to_bytes().decode("utf-8", "replace") if att is not None else "?"
+        self.q.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes(), sender))
+
+
+class ZenohRunner:
+    """Runs one node under Zenoh until :meth:`request_stop` or a signal."""
+
+    STATS_PERIOD_NS = 1_000_000_000
+
+    def __init__(self, node: Node, session: zenoh.Session, links: LinkTable, run_id: str,
+                 clock: Callable[[], int] = time.time_ns) -> None:
+        self.node = node
+        self.session = session
+        self.links = links
+        self.run_id = run_id
+        self.clock = clock
+        self._stop = threading.Event()
+        self._inbox = _Inbox()
+        self._pending: list[tuple[int, int, str, bytes]] = []
+        self._counter = 0
+        self._publishers: dict[str, Any] = {}
+        self._attachment = node.name.encode()
+        self._declared: list[Any] = []
+        self._peer_events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
+        self.messages_in = 0
+        self.messages_out = 0
+
+    def request_stop(self, *_: Any) -> None:
+        self._stop.set()
+
+    # -- I/O -----------------------------------------------------------
+    def _put(self, outs: list[Out] | None) -> None:
+        if not outs:
+            return
+        for key, msg in outs:
+            pub = self._publishers.get(key)
+            if pub is None:
+                pub = self.session.declare_publisher(key)
+                self._publishers[key] = pub
+            pub.put(encode(msg), attachment=self._attachment)
+            self.messages_out += 1
+
+    def _declare(self) -> None:
+        for pattern in self.node.subscriptions():
+            self._declared.append(self.session.declare_subscriber(pattern, self._inbox.callback))
+        self._declared.append(
+            self.session.declare_subscriber(keys.impair(self.run_id), self._inbox.callback))
+        self._declared.append(
+            self.session.liveliness().declare_token(keys.alive(self.run_id, self.node.name)))
+        for peer in self.node.watched_peers():
+            self._declared.append(self.session.liveliness().declare_subscriber(
+                keys.alive(self.run_id, peer), self._on_liveliness, history=True))
+
+    def _on_liveliness(self, sample: zenoh.Sample) -> None:
+        peer = str(sample.key_expr).rsplit("/", 1)[-1]
+        self._peer_events.put((peer, sample.kind == zenoh.SampleKind.PUT))
+
+    def _apply_update(self, payload: bytes) -> None:
+        try:
+            upd = decode(payload)
+            if not isinstance(upd, ImpairmentUpdate):
+                raise DecodeError(f"expected ImpairmentUpdate, got {type(upd).__name__}")
+            if upd.profile_toml:
+                import tomllib
+
+                profile = profile_from_dict(tomllib.loads(upd.profile_toml), "inject")
+            elif upd.profile_name in self.links.profiles:
+                profile = self.links.profiles[upd.profile_name]
+            else:
+                raise ConfigError(f"inject: unknown profile {upd.profile_name!r}")
+        except (DecodeError, ConfigError, ValueError) as exc:
+            self.node.decode_errors += 1
+            log.warning("%s: bad impairment update ignored: %s", self.node.name, exc)
+            return
+        n = self.links.update(upd.sender_pattern, upd.receiver_pattern, upd.key_pattern,
+                              profile, upd.profile_name)
+        log.info("%s: impairment update applied to %d link(s)", self.node.name, n)
+
+    def _stats(self, now_ns: int) -> list[Out]:
+        out: list[Out] = []
+        key = keys.link_stats(self.run_id, self.node.name)
+        for name, lk in self.links.links.items():
+            c = lk.counters
+            out.append((key, LinkStats(now_ns, self.node.next_seq(key), name, c.offered,
+                                       c.delivered, c.dropped_loss, c.dropped_outage,
+                                       c.dropped_queue, c.duplicated, c.corrupted,
+                                       c.delay_mean_s)))
+        return out
+
+    # -- the loop ----------------------------------------------------------
+    def _arrive(self, arrival_ns: int, key: str, payload: bytes, sender: str) -> None:
+        if key == keys.impair(self.run_id):
+            self._apply_update(payload)
+            return
+        link = self.links.link(sender, self.node.name, key)
+        for at_ns, data in link.submit(arrival_ns, key, payload):
+            self._counter += 1
+            heapq.heappush(self._pending, (at_ns, self._counter, key, data))
+
+    def _deliver(self, key: str, data: bytes, now_ns: int) -> None:
+        try:
+            msg = decode(data)
+        except DecodeError as exc:
+            self.node.decode_errors += 1
+            log.warning("%s: dropped malformed message on %s: %s", self.node.name, key, exc)
+            return
+        self.messages_in += 1
+        self._put(self.node.on_message(key, msg, now_ns))
+
+    def run(self, install_signals: bool = True) -> None:
+        if install_signals and threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, self.request_stop)
+            signal.signal(signal.SIGTERM, self.request_stop)
+        sys.setswitchinterval(0.0005)  # cuts GIL hand-off delay for callbacks
+        self._declare()
+        now = self.clock()
+        timers: list[tuple[int, int, Any]] = []
+        for i, t in enumerate(self.node.timers()):
+            heapq.heappush(timers, (now + t.phase_ns, i, t))
+        next_stats = now + self.STATS_PERIOD_NS
+        self._put(self.node.on_start(now))
+        inbox = self._inbox.q
+        try:
+            while not self._stop.is_set():
+                now = self.clock()
+                while not self._peer_events.empty():
+                    peer, alive = self._peer_events.get_nowait()
+                    self._put(self.node.on_peer(peer, alive, now))
+                while timers and timers[0][0] <= now:
+                    due, i, t = heapq.heappop(timers)
+                    # a late loop catches up tick by tick so node time stays exact
+                    heapq.heappush(timers, (due + t.period_ns, i, t))
+                    self._put(self.node.on_timer(t.name, due))
+                while self._pending and self._pending[0][0] <= now:
+                    _, _, key, data = heapq.heappop(self._pending)
+                    self._deliver(key, data, now)
+                if now >= next_stats:
+                    next_stats += self.STATS_PERIOD_NS
+                    if self.links.links:
+                        self._put(self._stats(now))
+                deadline = min(timers[0][0] if timers else now + 50_000_000,
+                               self._pending[0][0] if self._pending else now + 50_000_000,
+                               now + 50_000_000)
+                timeout = max(0.0, (deadline - self.clock()) * 1e-9)
+                try:
+                    item = inbox.get(timeout=timeout) if timeout > 0 else inbox.get_nowait()
+                except queue.Empty:
+                    continue
+                self._arrive(*item)
+                while True:  # drain what else arrived without waiting
+                    try:
+                        self._arrive(*inbox.get_nowait())
+                    except queue.Empty:
+                        break
+                now = self.clock()
+                while self._pending and self._pending[0][0] <= now:
+                    _, _, key, data = heapq.heappop(self._pending)
+                    self._deliver(key, data, now)
+        finally:
+            try:
+                self._put(self.node.on_stop(self.clock()))
+            except Exception:  # never block shutdown on a final publish
+                log.exception("%s: on_stop failed", self.node.name)
+            for d in self._declared:
+                try:
+                    d.undeclare()
+                except Exception:
+                    pass
+
+
+def run_node(node: Node, za: ZenohArgs, links: LinkTable, run_id: str) -> ZenohRunner:
+    """Open a session, run ``node`` until SIGINT/SIGTERM, close the session."""
+    with open_session(za) as session:
+        runner = ZenohRunner(node, session, links, run_id)
+        runner.run()
+        return runner
+
+
+def publish_once(za: ZenohArgs, outs: list[Out], sender: str = "cli",
+                 settle_s: float = 0.3) -> None:
+    """Open a short-lived session, publish, let it reach peers, close."""
+    with open_session(za) as session:
+        time.sleep(settle_s)  # let the session connect before putting
+        for key, msg in outs:
+            session.put(key, encode(msg), attachment=sender.encode())
+        time.sleep(0.1)
+
+
+class Router:
+    """A Zenoh router: a Python session opened in router mode."""
+
+    def __init__(self, listen: tuple[str, ...], config: str | None = None) -> None:
+        self.args = ZenohArgs(mode="router", listen=listen, config=config)
+        self.session: zenoh.Session | None = None
+
+    def __enter__(self) -> zenoh.Session:
+        self.session = zenoh.open(make_config(self.args))
+        return self.session
+
+    def __exit__(self, *exc: Any) -> None:
+        if self.session is not None:
+            self.session.close()
+
+
+class Subscriber:
+    """A thread-safe collecting subscriber for the launcher and tests."""
+
+    def __init__(self, session: zenoh.Session, pattern: str) -> None:
+        self.items: queue.SimpleQueue[tuple[int, str, bytes, str]] = queue.SimpleQueue()
+        inbox = _Inbox(self.items)
+        self._sub = session.declare_subscriber(pattern, inbox.callback)
+
+    def drain(self) -> list[tuple[int, str, bytes, str]]:
+        out = []
+        while True:
+            try:
+                out.append(self.items.get_nowait())
+            except queue.Empty:
+                return out
+
+    def close(self) -> None:
+        self._sub.undeclare()
