@@ -1,0 +1,255 @@
+"""Object path controller (Sec. II, eqs. 1-3) over a general path.
+
+A :class:`Path` is a chain of line and circular-arc segments, G1-continuous
+when built with :meth:`Path.chain`, or an arbitrary polyline
+(:meth:`Path.polyline`). Projection finds the closest point; beyond the
+first and last segment the path is extended along its end tangents so the
+cross-track error stays defined before the start and after the end.
+
+Sign convention: e_CT > 0 when the object is to the LEFT of the path
+(CCW side of the path direction), so eq. (2) steers right, toward it.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from control.geometry import Array, wrap_angle
+
+
+@dataclass(frozen=True, slots=True)
+class Projection:
+    """Closest point on a path: arc length, point, tangent heading, signed offset."""
+
+    s_m: float
+    x_m: float
+    y_m: float
+    heading_rad: float
+    e_ct_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Line:
+    """Straight segment from (x0, y0) to (x1, y1)."""
+
+    x0: float
+    y0: float
+    x1: float
+    y1: float
+
+    @property
+    def length_m(self) -> float:
+        return math.hypot(self.x1 - self.x0, self.y1 - self.y0)
+
+    @property
+    def heading_rad(self) -> float:
+        return math.atan2(self.y1 - self.y0, self.x1 - self.x0)
+
+    def end_heading_rad(self) -> float:
+        return self.heading_rad
+
+    def project(self, x: float, y: float, lo: bool, hi: bool) -> Projection:
+        """Projection; ``lo``/``hi`` allow extension before the start/after the end."""
+        length = self.length_m
+        ux, uy = (self.x1 - self.x0) / length, (self.y1 - self.y0) / length
+        t = (x - self.x0) * ux + (y - self.y0) * uy
+        if not lo:
+            t = max(t, 0.0)
+        if not hi:
+            t = min(t, length)
+        px, py = self.x0 + t * ux, self.y0 + t * uy
+        e = ux * (y - py) - uy * (x - px)  # z of cross(tangent, p - closest)
+        return Projection(t, px, py, self.heading_rad, e)
+
+
+@dataclass(frozen=True, slots=True)
+class Arc:
+    """Circular arc about (cx, cy), radius r, from angle ``start_rad`` through ``sweep_rad``.
+
+    ``sweep_rad`` > 0 turns left (CCW), < 0 turns right.
+    """
+
+    cx: float
+    cy: float
+    radius_m: float
+    start_rad: float
+    sweep_rad: float
+
+    @property
+    def length_m(self) -> float:
+        return abs(self.sweep_rad) * self.radius_m
+
+    def _at(self, a: float) -> tuple[float, float, float]:
+        sgn = 1.0 if self.sweep_rad > 0 else -1.0
+        return (self.cx + self.radius_m * math.cos(a), self.cy + self.radius_m * math.sin(a),
+                wrap_angle(a + sgn * math.pi / 2))
+
+    def end_heading_rad(self) -> float:
+        return self._at(self.start_rad + self.sweep_rad)[2]
+
+    def project(self, x: float, y: float, lo: bool, hi: bool) -> Projection:
+        sgn = 1.0 if self.sweep_rad > 0 else -1.0
+        sweep = abs(self.sweep_rad)
+        if math.hypot(x - self.cx, y - self.cy) < 1e-12:
+            delta = 0.0  # the centre: every point is closest; take the start
+        else:
+            ang = math.atan2(y - self.cy, x - self.cx)
+            delta = math.fmod(sgn * (ang - self.start_rad), 2.0 * math.pi)
+            if delta < 0.0:
+                delta += 2.0 * math.pi
+        if delta > sweep:  # outside the arc: nearest end (by angular gap)
+            delta = sweep if (delta - sweep) < (2.0 * math.pi - delta) else 0.0
+        if delta == 0.0 and lo or delta == sweep and hi:
+            # beyond an end: extend along the end tangent like a line
+            a = self.start_rad + sgn * delta
+            px, py, h = self._at(a)
+            ext = Line(px, py, px + math.cos(h), py + math.sin(h))
+            p = ext.project(x, y, lo=(delta == 0.0), hi=(delta == sweep))
+            if (delta == 0.0 and p.s_m < 0.0) or (delta == sweep and p.s_m > 0.0):
+                return Projection(delta * self.radius_m + p.s_m, p.x_m, p.y_m, h, p.e_ct_m)
+        px, py, h = self._at(self.start_rad + sgn * delta)
+        e = math.cos(h) * (y - py) - math.sin(h) * (x - px)
+        return Projection(delta * self.radius_m, px, py, h, e)
+
+
+Segment = Line | Arc
+
+
+class Path:
+    """A sequence of segments with cumulative arc length."""
+
+    def __init__(self, segments: list[Segment]) -> None:
+        if not segments:
+            raise ValueError("a path needs at least one segment")
+        for seg in segments:
+            if seg.length_m <= 0:
+                raise ValueError(f"segment {seg} has zero length")
+        self.segments = segments
+        self.starts_m = np.concatenate([[0.0], np.cumsum([s.length_m for s in segments])[:-1]])
+        self.length_m = float(sum(s.length_m for s in segments))
+
+    @classmethod
+    def polyline(cls, points: list[tuple[float, float]]) -> Path:
+        """Straight segments through ``points`` (at least two)."""
+        if len(points) < 2:
+            raise ValueError("a polyline needs at least two points")
+        return cls([Line(*a, *b) for a, b in zip(points[:-1], points[1:])])
+
+    @classmethod
+    def chain(cls, x_m: float, y_m: float, heading_rad: float,
+              pieces: list[tuple[str, float, float]]) -> Path:
+        """G1 chain from a start pose: ``("line", length, 0)`` or ``("arc", radius, turn)``."""
+        segs: list[Segment] = []
+        x, y, h = x_m, y_m, heading_rad
+        for kind, a, b in pieces:
+            if kind == "line":
+                seg: Segment = Line(x, y, x + a * math.cos(h), y + a * math.sin(h))
+                x, y = seg.x1, seg.y1
+            elif kind == "arc":
+                sgn = 1.0 if b > 0 else -1.0
+                cx, cy = x - sgn * a * math.sin(h), y + sgn * a * math.cos(h)
+                start = math.atan2(y - cy, x - cx)
+                seg = Arc(cx, cy, a, start, b)
+                x, y, h = seg._at(start + b)
+            else:
+                raise ValueError(f"unknown segment kind {kind!r}; expected 'line' or 'arc'")
+            h = seg.end_heading_rad()
+            segs.append(seg)
+        return cls(segs)
+
+    def project(self, x_m: float, y_m: float) -> Projection:
+        """Closest point (first segment wins ties).
+
+        >>> p = Path.polyline([(0.0, 0.0), (10.0, 0.0)]).project(3.0, 1.0)
+        >>> (p.s_m, p.e_ct_m, p.heading_rad)
+        (3.0, 1.0, 0.0)
+        """
+        best: Projection | None = None
+        best_d = math.inf
+        last = len(self.segments) - 1
+        for i, seg in enumerate(self.segments):
+            p = seg.project(x_m, y_m, lo=(i == 0), hi=(i == last))
+            d = math.hypot(x_m - p.x_m, y_m - p.y_m)
+            if d < best_d - 1e-12:
+                best_d = d
+                best = Projection(float(self.starts_m[i]) + p.s_m, p.x_m, p.y_m,
+                                  p.heading_rad, p.e_ct_m)
+        assert best is not None
+        return best
+
+
+@dataclass(frozen=True, slots=True)
+class PathParams:
+    """Object controller gains: k_CT [rad/m], k_H [N m/rad], F_obj [N]."""
+
+    k_ct: float = 1.0
+    k_h: float = 40.0
+    f_obj_n: float = 60.0
+    t_max_nm: float = math.inf
+    end_tolerance_m: float = 0.05
+
+
+@dataclass(frozen=True, slots=True)
+class PathOutput:
+    e_ct_m: float
+    theta_p_rad: float
+    theta_d_rad: float
+    progress_m: float
+    done: bool
+    tau: Array  # (F_x, F_y, T_z) of eq. (3), object frame
+
+
+def desired_heading(theta_p_rad: float, e_ct_m: float, k_ct: float) -> float:
+    """Eq. (2): theta_D = theta_P - max(min(k_CT e_CT, pi/2), -pi/2).
+
+    >>> round(desired_heading(0.0, 0.5, 1.0), 6)
+    -0.5
+    >>> round(desired_heading(0.0, -10.0, 1.0), 6)   # saturated: straight at the path
+    1.570796
+    """
+    return wrap_angle(theta_p_rad - max(min(k_ct * e_ct_m, math.pi / 2), -math.pi / 2))
+
+
+def heading_torque(theta_d_rad: float, theta_o_rad: float, k_h: float) -> float:
+    """Eq. (1): T_obj = k_H (theta_D - theta_O), the difference wrapped to (-pi, pi].
+
+    >>> round(heading_torque(0.1, -0.1, 50.0), 6)
+    10.0
+    >>> round(heading_torque(3.1, -3.1, 1.0), 6)   # across +-pi: the short way
+    -0.083185
+    """
+    return k_h * wrap_angle(theta_d_rad - theta_o_rad)
+
+
+def actuation_vector(f_obj_n: float, t_obj_nm: float) -> Array:
+    """Eq. (3): tau = (F_x, F_y, T_z) = (F_obj, 0, T_obj).
+
+    >>> actuation_vector(60.0, -2.5).tolist()
+    [60.0, 0.0, -2.5]
+    """
+    return np.array([f_obj_n, 0.0, t_obj_nm])
+
+
+def path_control(path: Path, box_x_m: float, box_y_m: float, box_heading_rad: float,
+                 p: PathParams) -> PathOutput:
+    """One tick of the object controller.
+
+    End of path: once progress reaches ``length - end_tolerance`` the output
+    is ``done`` and tau = 0 (stop pushing; the caller holds the robots).
+
+    >>> out = path_control(Path.polyline([(0, 0), (10, 0)]), 2.0, 1.0, 0.0, PathParams(k_ct=1.0, k_h=10.0, f_obj_n=50.0))
+    >>> round(out.theta_d_rad, 6), out.tau.round(6).tolist()
+    (-1.0, [50.0, 0.0, -10.0])
+    """
+    proj = path.project(box_x_m, box_y_m)
+    theta_d = desired_heading(proj.heading_rad, proj.e_ct_m, p.k_ct)
+    done = proj.s_m >= path.length_m - p.end_tolerance_m
+    if done:
+        tau = np.zeros(3)
+    else:
+        t_obj = heading_torque(theta_d, box_heading_rad, p.k_h)
+        tau = actuation_vector(p.f_obj_n, max(min(t_obj, p.t_max_nm), -p.t_max_nm))
+    return PathOutput(proj.e_ct_m, proj.heading_rad, theta_d, proj.s_m, done, tau)

@@ -1,0 +1,58 @@
+"""Robot-level nonholonomic law (end of Sec. IV; Mas & Kitts [26]).
+
+A holonomic velocity command becomes a heading set point (its bearing) for
+a proportional heading loop, and the forward speed is the commanded speed
+projected on the current heading: full speed when aligned, less while
+turning. With ``allow_reverse`` a command pointing behind the robot is
+driven backwards instead of turning round (a pusher backs off the box
+rather than spinning away from it).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from control.geometry import wrap_angle
+
+
+@dataclass(frozen=True, slots=True)
+class RobotLevelParams:
+    """k_heading [1/s]; limits from the Pioneer 3-AT data sheet by default."""
+
+    k_heading: float = 2.0
+    v_max_mps: float = 0.7
+    omega_max_radps: float = 2.44
+    allow_reverse: bool = True
+    v_deadband_mps: float = 0.005
+    k_omega_ff: float = 0.0
+
+
+def robot_level(vx_world_mps: float, vy_world_mps: float, heading_rad: float,
+                p: RobotLevelParams, omega_ff_radps: float = 0.0) -> tuple[float, float]:
+    """Holonomic (vx, vy) in the world -> unicycle (v, omega).
+
+    >>> v, w = robot_level(0.2, 0.0, 0.0, RobotLevelParams())
+    >>> round(v, 6), round(w, 6)
+    (0.2, 0.0)
+    >>> v, w = robot_level(0.0, 0.2, 0.0, RobotLevelParams(k_heading=1.0))   # 90 deg off
+    >>> round(v, 6), round(w, 6)
+    (0.0, 1.570796)
+    >>> v, w = robot_level(-0.1, 0.0, 0.0, RobotLevelParams())   # behind: back off
+    >>> round(v, 6), round(w, 6)
+    (-0.1, 0.0)
+    """
+    speed = math.hypot(vx_world_mps, vy_world_mps)
+    if speed < p.v_deadband_mps:
+        omega = p.k_omega_ff * omega_ff_radps
+        return 0.0, max(-p.omega_max_radps, min(p.omega_max_radps, omega))
+    bearing = math.atan2(vy_world_mps, vx_world_mps)
+    direction = 1.0
+    err = wrap_angle(bearing - heading_rad)
+    if p.allow_reverse and abs(err) > math.pi / 2:
+        direction = -1.0
+        err = wrap_angle(bearing + math.pi - heading_rad)
+    v = direction * speed * max(0.0, math.cos(err))
+    omega = p.k_heading * err + p.k_omega_ff * omega_ff_radps
+    v = max(-p.v_max_mps, min(p.v_max_mps, v))
+    return v, max(-p.omega_max_radps, min(p.omega_max_radps, omega))
