@@ -1,0 +1,229 @@
+"""The pymunk world: floor friction, the box, Pioneer-class robots, hinged plates.
+
+Top-down 2-D, no gravity in the plane; gravity only sets normal loads for
+friction. One :class:`World` is built from scratch by its constructor (an
+exact re-simulation needs a fresh space: pymunk caches contact impulses).
+
+Model, and why:
+
+* Box floor friction is Coulomb: a PivotJoint and a GearJoint to the static
+  body with ``max_bias = 0`` act only on velocity, with ``max_force`` the
+  friction limit. The limit is mu_s*m*g while the box sticks and mu_k*m*g
+  once it slides (speed above ``v_stick``); the torque limit is the same
+  times the mean lever arm of a uniform pressure over the footprint.
+  Translation and rotation limits are independent (a box-shaped limit
+  surface rather than the true ellipsoid): conservative for combined
+  push-and-turn, exact for either alone.
+* Robots: the wheels' own speed loop ramps wheel surface speeds toward their
+  set points at the acceleration limit; the tyres pass at most
+  mu_traction*m*g of force to the body (beyond that they slip, and the
+  odometry, which counts wheel turns, runs ahead of the body). A lateral
+  force up to mu_lateral*m*g cancels side slip each step.
+* A force plate on a hinge at each robot's front, limited travel and a weak
+  centring spring; it senses the contact impulse with the box along its own
+  normal. The robot's body and other robots collide too, so a robot that
+  slides off the end of the box hits it with its corner.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pymunk
+
+from testbed.scenario import BoxConfig, PlantConfig, RobotConfig
+
+BOX, ROBOT, PLATE, WALL = 1, 2, 3, 4
+
+
+def mean_lever_arm_m(length_m: float, width_m: float, n: int = 200) -> float:
+    """Mean distance from the centre of a uniformly loaded rectangle.
+
+    >>> round(mean_lever_arm_m(1.0, 1.0), 3)   # a unit square: 0.3826
+    0.383
+    """
+    xs = (np.arange(n) + 0.5) / n - 0.5
+    gx, gy = np.meshgrid(xs * length_m, xs * width_m)
+    return float(np.mean(np.hypot(gx, gy)))
+
+
+@dataclass
+class RobotState:
+    """One robot's drive and sensing state (not physics)."""
+
+    robot_id: int
+    body: pymunk.Body
+    plate: pymunk.Body
+    left_set_mps: float = 0.0
+    right_set_mps: float = 0.0
+    left_mps: float = 0.0
+    right_mps: float = 0.0
+    plate_impulse: float = 0.0
+    plate_contact: bool = False
+    odom: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
+    odom_v_mps: float = 0.0
+    odom_omega_radps: float = 0.0
+    last_plate_force_n: float = 0.0
+
+
+class World:
+    """Box, robots and plates in a fresh pymunk space, stepped at fixed dt."""
+
+    def __init__(self, box: BoxConfig, robot: RobotConfig, plant: PlantConfig,
+                 box_pose: tuple[float, float, float],
+                 robot_poses: list[tuple[float, float, float]]) -> None:
+        self.box_cfg, self.robot_cfg, self.cfg = box, robot, plant
+        self.dt_s = 1.0 / plant.rate_hz
+        self.time_s = 0.0
+        self.space = pymunk.Space()
+        self.space.gravity = (0.0, 0.0)
+        self.space.iterations = plant.iterations
+        g = plant.gravity_mps2
+        # -- box and its floor friction
+        self.box = pymunk.Body(box.mass_kg, pymunk.moment_for_box(box.mass_kg, (box.length_m, box.width_m)))
+        self.box.position = box_pose[:2]
+        self.box.angle = box_pose[2]
+        shape = pymunk.Poly.create_box(self.box, (box.length_m, box.width_m))
+        shape.collision_type = BOX
+        shape.friction = box.contact_friction
+        self.space.add(self.box, shape)
+        mu_s = box.mu_casters if box.casters else box.mu_static
+        mu_k = box.mu_casters if box.casters else box.mu_kinetic
+        arm = mean_lever_arm_m(box.length_m, box.width_m)
+        self.box_force_static_n, self.box_force_kinetic_n = mu_s * box.mass_kg * g, mu_k * box.mass_kg * g
+        self.box_torque_static_nm = self.box_force_static_n * arm
+        self.box_torque_kinetic_nm = self.box_force_kinetic_n * arm
+        self.box_arm_m = arm
+        self._pivot = pymunk.PivotJoint(self.space.static_body, self.box, (0, 0), (0, 0))
+        self._gear = pymunk.GearJoint(self.space.static_body, self.box, 0.0, 1.0)
+        for j in (self._pivot, self._gear):
+            j.max_bias = 0.0
+        self.space.add(self._pivot, self._gear)
+        # -- robots with plates
+        self.robots: list[RobotState] = []
+        for i, pose in enumerate(robot_poses, start=1):
+            self.robots.append(self._add_robot(i, pose))
+        self._by_plate_shape: dict[pymunk.Shape, RobotState] = {}
+        for rs in self.robots:
+            for s in rs.plate.shapes:
+                self._by_plate_shape[s] = rs
+        self.space.on_collision(PLATE, BOX, post_solve=self._plate_contact)
+        if plant.walls:
+            self._add_walls(plant.walls)
+        self._set_box_limits()
+
+    def _add_robot(self, robot_id: int, pose: tuple[float, float, float]) -> RobotState:
+        r = self.robot_cfg
+        body = pymunk.Body(r.mass_kg, pymunk.moment_for_box(r.mass_kg, (r.length_m, r.width_m)))
+        body.position = pose[:2]
+        body.angle = pose[2]
+        shape = pymunk.Poly.create_box(body, (r.length_m, r.width_m))
+        shape.collision_type = ROBOT
+        shape.friction = 0.5
+        shape.filter = pymunk.ShapeFilter(group=robot_id)
+        # plate: its centre one half-depth ahead of the hinge at the robot's front
+        hinge_local = (r.length_m / 2 + r.plate_gap_m, 0.0)
+        plate = pymunk.Body(r.plate_mass_kg,
+                            pymunk.moment_for_box(r.plate_mass_kg, (r.plate_depth_m, r.plate_width_m)))
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        px = hinge_local[0] + r.plate_depth_m / 2
+        plate.position = (pose[0] + c * px, pose[1] + s * px)
+        plate.angle = pose[2]
+        pshape = pymunk.Poly.create_box(plate, (r.plate_depth_m, r.plate_width_m))
+        pshape.collision_type = PLATE
+        pshape.friction = self.box_cfg.contact_friction
+        pshape.filter = pymunk.ShapeFilter(group=robot_id)
+        hinge = pymunk.PivotJoint(body, plate, hinge_local, (-r.plate_depth_m / 2, 0.0))
+        limit = pymunk.RotaryLimitJoint(body, plate, -r.plate_travel_rad, r.plate_travel_rad)
+        spring = pymunk.DampedRotarySpring(body, plate, 0.0, 2.0, 0.5)
+        self.space.add(body, shape, plate, pshape, hinge, limit, spring)
+        rs = RobotState(robot_id, body, plate)
+        rs.odom = [pose[0], pose[1], pose[2]]
+        return rs
+
+    def _add_walls(self, walls: tuple[float, ...]) -> None:
+        x0, y0, x1, y1 = walls
+        pts = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        for a, b in zip(pts, pts[1:] + pts[:1]):
+            seg = pymunk.Segment(self.space.static_body, a, b, 0.05)
+            seg.collision_type = WALL
+            seg.friction = 0.5
+            self.space.add(seg)
+
+    def _plate_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
+        plate_shape = arbiter.shapes[0] if arbiter.shapes[0].collision_type == PLATE else arbiter.shapes[1]
+        rs = self._by_plate_shape.get(plate_shape)
+        if rs is None:
+            return
+        n = rs.plate.rotation_vector  # plate normal (its local +x) in the world
+        j = arbiter.total_impulse
+        rs.plate_impulse += abs(j.x * n.x + j.y * n.y)
+        rs.plate_contact = True
+
+    # -- stepping --------------------------------------------------------
+    def _set_box_limits(self) -> None:
+        v = self.box.velocity.length
+        w = abs(self.box.angular_velocity) * self.box_arm_m
+        sliding = v > self.cfg.v_stick_mps
+        self._pivot.max_force = self.box_force_kinetic_n if sliding else self.box_force_static_n
+        self._gear.max_force = (self.box_torque_kinetic_nm if w > self.cfg.v_stick_mps
+                                else self.box_torque_static_nm)
+
+    def set_wheels(self, robot_id: int, left_mps: float, right_mps: float) -> None:
+        rs = self.robots[robot_id - 1]
+        vmax = self.robot_cfg.v_max_mps
+        rs.left_set_mps = max(-vmax, min(vmax, left_mps))
+        rs.right_set_mps = max(-vmax, min(vmax, right_mps))
+
+    def _drive(self, rs: RobotState) -> None:
+        r, dt, g = self.robot_cfg, self.dt_s, self.cfg.gravity_mps2
+        dv = r.accel_max_mps2 * dt
+        rs.left_mps += max(-dv, min(dv, rs.left_set_mps - rs.left_mps))
+        rs.right_mps += max(-dv, min(dv, rs.right_set_mps - rs.right_mps))
+        v_w = 0.5 * (rs.left_mps + rs.right_mps)
+        w_w = (rs.right_mps - rs.left_mps) / r.track_m
+        b = rs.body
+        fwd = b.rotation_vector
+        lat = fwd.perpendicular()
+        vel = b.velocity
+        v_long, v_lat = vel.dot(fwd), vel.dot(lat)
+        m = r.mass_kg + r.plate_mass_kg
+        f_trac = r.mu_traction * m * g
+        f_long = max(-f_trac, min(f_trac, m * (v_w - v_long) / dt))
+        f_lat = max(-r.mu_lateral * m * g, min(r.mu_lateral * m * g, -m * v_lat / dt))
+        t_max = f_trac * r.track_m / 2
+        torque = max(-t_max, min(t_max, b.moment * (w_w - b.angular_velocity) / dt))
+        b.apply_force_at_local_point((f_long, f_lat), (0.0, 0.0))
+        b.torque += torque
+        # odometry counts wheel turns: it drifts with scale error and gyro-like bias
+        v_o = v_w * (1.0 + r.odom_scale_error)
+        w_o = w_w * (1.0 + r.odom_scale_error) + r.odom_omega_bias_radps
+        th = rs.odom[2] + 0.5 * w_o * dt
+        rs.odom[0] += v_o * math.cos(th) * dt
+        rs.odom[1] += v_o * math.sin(th) * dt
+        rs.odom[2] = math.remainder(rs.odom[2] + w_o * dt, 2 * math.pi)
+        rs.odom_v_mps, rs.odom_omega_radps = v_o, w_o
+
+    def step(self) -> None:
+        self._set_box_limits()
+        for rs in self.robots:
+            self._drive(rs)
+            rs.plate_impulse = 0.0
+            rs.plate_contact = False
+        self.space.step(self.dt_s)
+        for rs in self.robots:
+            rs.last_plate_force_n = rs.plate_impulse / self.dt_s
+        self.time_s += self.dt_s
+
+    # -- reading -----------------------------------------------------------
+    def plate_angle_rad(self, rs: RobotState) -> float:
+        return math.remainder(rs.plate.angle - rs.body.angle, 2 * math.pi)
+
+    def lateral_speed_mps(self, robot_id: int) -> float:
+        b = self.robots[robot_id - 1].body
+        return float(b.velocity.dot(b.rotation_vector.perpendicular()))
+
+    def bodies(self) -> list[tuple[str, pymunk.Body]]:
+        return [("box", self.box)] + [(f"robot_{rs.robot_id}", rs.body) for rs in self.robots]
