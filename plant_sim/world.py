@@ -11,9 +11,9 @@ Model, and why:
   friction limit. The limit is mu_s*m*g while the box sticks and mu_k*m*g
   once it slides (speed above ``v_stick``); the torque limit is the same
   times the mean lever arm of a uniform pressure over the footprint.
-  Translation and rotation limits are independent (a box-shaped limit
-  surface rather than the true ellipsoid): conservative for combined
-  push-and-turn, exact for either alone.
+  Force and torque are coupled through an ellipsoidal limit surface (see
+  :meth:`World._set_box_limits`), so a push off the centre both turns and
+  slides the box, as a real one does.
 * Robots: the wheels' own speed loop ramps wheel surface speeds toward their
   set points at the acceleration limit; the tyres pass at most
   mu_traction*m*g of force to the body (beyond that they slip, and the
@@ -164,12 +164,31 @@ class World:
 
     # -- stepping --------------------------------------------------------
     def _set_box_limits(self) -> None:
+        """Friction limits for the coming step, on an ellipsoidal limit surface.
+
+        Sliding: the friction wrench (F, T) lies on F^2/a^2 + T^2/b^2 = 1 with
+        the twist (v, omega) normal to it, so F = a^2 v / s and T = b^2 omega / s,
+        s = sqrt(a^2 v^2 + b^2 omega^2) (Goyal et al.'s ellipsoid model).
+        Sticking: the joints hold the box with the static limits; if last step's
+        holding wrench left the static ellipse, the box breaks free, with
+        kinetic limits scaled along that wrench.
+        """
         v = self.box.velocity.length
-        w = abs(self.box.angular_velocity) * self.box_arm_m
-        sliding = v > self.cfg.v_stick_mps
-        self._pivot.max_force = self.box_force_kinetic_n if sliding else self.box_force_static_n
-        self._gear.max_force = (self.box_torque_kinetic_nm if w > self.cfg.v_stick_mps
-                                else self.box_torque_static_nm)
+        w = abs(self.box.angular_velocity)
+        a, b = self.box_force_kinetic_n, self.box_torque_kinetic_nm
+        if v > self.cfg.v_stick_mps or w * self.box_arm_m > self.cfg.v_stick_mps:
+            s = math.sqrt((a * v) ** 2 + (b * w) ** 2)
+            self._pivot.max_force = a * a * v / s
+            self._gear.max_force = b * b * w / s
+            return
+        f_hold = self._pivot.impulse / self.dt_s
+        t_hold = self._gear.impulse / self.dt_s
+        a_s, b_s = self.box_force_static_n, self.box_torque_static_nm
+        if (f_hold / a_s) ** 2 + (t_hold / b_s) ** 2 > 1.0 + 1e-9:
+            k = 1.0 / math.sqrt((f_hold / a) ** 2 + (t_hold / b) ** 2)
+            self._pivot.max_force, self._gear.max_force = k * f_hold, k * t_hold
+        else:
+            self._pivot.max_force, self._gear.max_force = a_s, b_s
 
     def set_wheels(self, robot_id: int, left_mps: float, right_mps: float) -> None:
         rs = self.robots[robot_id - 1]

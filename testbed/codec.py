@@ -141,8 +141,7 @@ def encode(msg: Any) -> bytes:
 def decode(data: bytes | bytearray | memoryview) -> Any:
     """Parse and validate bytes; raise :class:`DecodeError` on anything wrong."""
     try:
-        obj = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True,
-                              max_buffer_size=16 * 1024 * 1024)
+        obj = msgpack.unpackb(bytes(data), raw=False, strict_map_key=True)
     except Exception as exc:  # msgpack raises many types; fold them into one
         raise DecodeError(f"not msgpack: {type(exc).__name__}: {exc}") from None
     if not isinstance(obj, list) or len(obj) != 3:

@@ -8,8 +8,11 @@ never reads a clock, sleeps or touches a socket: the driver passes ``now_ns``
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass
 from typing import Any
+
+log = logging.getLogger("testbed.node")
 
 Out = tuple[str, Any]
 """A message to publish: ``(key, message)``."""
@@ -53,6 +56,13 @@ class Node:
         n = self._seq.get(key, 0)
         self._seq[key] = n + 1
         return n
+
+    def note_decode_error(self, key: str, exc: Exception) -> None:
+        """Count a malformed payload; log the first ten, then every thousandth."""
+        self.decode_errors += 1
+        if self.decode_errors <= 10 or self.decode_errors % 1000 == 0:
+            log.warning("%s: dropped malformed message #%d on %s: %s", self.name,
+                        self.decode_errors, key, exc)
 
     def subscriptions(self) -> list[str]:
         return []

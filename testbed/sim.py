@@ -123,8 +123,7 @@ class SimDriver:
             try:
                 msg = decode(data)
             except DecodeError as exc:
-                node.decode_errors += 1
-                log.warning("%s: dropped malformed message on %s: %s", node.name, key, exc)
+                node.note_decode_error(key, exc)
                 return True
             self._publish(node.name, node.on_message(key, msg, t_ns))
         elif kind == _TIMER:

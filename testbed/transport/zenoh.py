@@ -198,8 +198,7 @@ class ZenohRunner:
         try:
             msg = decode(data)
         except DecodeError as exc:
-            self.node.decode_errors += 1
-            log.warning("%s: dropped malformed message on %s: %s", self.node.name, key, exc)
+            self.node.note_decode_error(key, exc)
             return
         self.messages_in += 1
         self._put(self.node.on_message(key, msg, now_ns))

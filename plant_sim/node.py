@@ -1,0 +1,70 @@
+"""The plant node: steps the world at a fixed rate, publishes what sensors see."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from plant_sim.world import World
+from testbed import keys
+from testbed.messages import BodyState, Odometry, PlateForce, TruthState, WheelCommand
+from testbed.node import Node, Out, Timer, period_ns
+from testbed.scenario import Scenario, robot_start_poses
+
+
+class PlantNode(Node):
+    """Ground truth at ``truth_rate_hz``, plates and odometry at their rates."""
+
+    name = "plant"
+
+    def __init__(self, sc: Scenario, box_pose: tuple[float, float, float]) -> None:
+        super().__init__()
+        self.sc = sc
+        self.run = sc.run.run_id
+        self.box_pose = box_pose
+        self.every_truth = round(sc.plant.rate_hz / sc.plant.truth_rate_hz)
+        self.every_plate = round(sc.plant.rate_hz / sc.plant.plate_rate_hz)
+        self.every_odom = round(sc.plant.rate_hz / sc.plant.odom_rate_hz)
+        self.reset()
+
+    def reset(self) -> None:
+        """Rebuild the space from scratch: pymunk caches impulses otherwise."""
+        self.world = World(self.sc.box, self.sc.robot, self.sc.plant, self.box_pose,
+                           robot_start_poses(self.sc, self.box_pose))
+        self.steps = 0
+
+    def subscriptions(self) -> list[str]:
+        return [keys.wheels(self.run, i) for i in self.sc.robot_ids]
+
+    def timers(self) -> list[Timer]:
+        return [Timer("step", period_ns(self.sc.plant.rate_hz))]
+
+    def on_message(self, key: str, msg: Any, now_ns: int) -> list[Out]:
+        if isinstance(msg, WheelCommand) and 1 <= msg.robot_id <= len(self.world.robots):
+            self.world.set_wheels(msg.robot_id, msg.left_mps, msg.right_mps)
+        return []
+
+    def on_timer(self, name: str, now_ns: int) -> list[Out]:
+        w = self.world
+        w.step()
+        self.steps += 1
+        out: list[Out] = []
+        if self.steps % self.every_truth == 0:
+            bodies = tuple(BodyState(n, b.position.x, b.position.y, b.angle, b.velocity.x,
+                                     b.velocity.y, b.angular_velocity) for n, b in w.bodies())
+            k = keys.truth(self.run)
+            out.append((k, TruthState(now_ns, self.next_seq(k), bodies)))
+        for rs in w.robots:
+            if self.steps % self.every_plate == 0:
+                k = keys.plate(self.run, rs.robot_id)
+                out.append((k, PlateForce(now_ns, self.next_seq(k), rs.robot_id,
+                                          rs.last_plate_force_n, w.plate_angle_rad(rs),
+                                          rs.plate_contact)))
+            if self.steps % self.every_odom == 0:
+                k = keys.plant_odom(self.run, rs.robot_id)
+                out.append((k, Odometry(now_ns, self.next_seq(k), rs.robot_id, rs.odom[0],
+                                        rs.odom[1], rs.odom[2], rs.odom_v_mps, rs.odom_omega_radps)))
+        return out
+
+
+def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:
+    return PlantNode(sc, box_pose)

@@ -1,0 +1,135 @@
+"""One robot's on-board computer: force sensor model, command limits, watchdog.
+
+Velocity mode (the paper): (v, omega) commands from the controller.
+On-board mode (the paper's future work): holonomic set points run through
+the robot-level law here, with the robot's own odometry heading.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from control.robot_level import robot_level
+from testbed import keys
+from testbed.impair import stable_seed
+from testbed.messages import (ForceReading, HolonomicCommand, Odometry, PlateForce,
+                              VelocityCommand, WheelCommand)
+from testbed.node import Node, Out, Timer, period_ns
+from testbed.scenario import Scenario
+
+
+class ForceSensor:
+    """Bias, Gaussian noise, first-order low-pass, quantisation, saturation."""
+
+    def __init__(self, sc: Scenario, robot_id: int) -> None:
+        cfg = sc.robot_agent.sensor
+        self.cfg = cfg
+        self.rng = stable_seed(sc.run.seed, f"force-sensor-{robot_id}")
+        self.bias_n = cfg.bias_n + cfg.bias_spread_n * float(self.rng.standard_normal())
+        self.filtered_n: float | None = None
+        self.last_ns: int | None = None
+
+    def sample(self, true_n: float, now_ns: int) -> None:
+        raw = true_n + self.bias_n + self.cfg.noise_n * float(self.rng.standard_normal())
+        if self.filtered_n is None or self.last_ns is None:
+            self.filtered_n = raw
+        else:
+            dt = max(0.0, (now_ns - self.last_ns) * 1e-9)
+            alpha = 1.0 - math.exp(-2.0 * math.pi * self.cfg.lpf_hz * dt)
+            self.filtered_n += alpha * (raw - self.filtered_n)
+        self.last_ns = now_ns
+
+    def reading_n(self) -> float | None:
+        if self.filtered_n is None:
+            return None
+        q = self.cfg.quantum_n
+        v = round(self.filtered_n / q) * q if q > 0 else self.filtered_n
+        return max(-self.cfg.max_n, min(self.cfg.max_n, v))
+
+
+class RobotAgentNode(Node):
+    def __init__(self, sc: Scenario, robot_id: int) -> None:
+        super().__init__()
+        if robot_id not in sc.robot_ids:
+            raise ValueError(f"--robot-id {robot_id}: expected one of {sc.robot_ids}")
+        self.name = f"robot_{robot_id}"
+        self.sc, self.id, self.run = sc, robot_id, sc.run.run_id
+        self.cfg = sc.robot_agent
+        self.sensor = ForceSensor(sc, robot_id)
+        self.odom: Odometry | None = None
+        self.target = (0.0, 0.0)  # (v, omega) or (vx, vy) in on-board mode
+        self.holonomic = False
+        self.last_cmd_ns: int | None = None
+        self.v_out = 0.0
+        self.omega_out = 0.0
+        self.watchdog_trips = 0
+        self.stopped_by_watchdog = True
+
+    def subscriptions(self) -> list[str]:
+        return [keys.plate(self.run, self.id), keys.plant_odom(self.run, self.id),
+                keys.cmd(self.run, self.id)]
+
+    def timers(self) -> list[Timer]:
+        return [Timer("wheels", period_ns(self.cfg.wheel_rate_hz)),
+                Timer("force", period_ns(self.cfg.sensor.rate_hz)),
+                Timer("odom", period_ns(self.cfg.odom_rate_hz))]
+
+    def on_message(self, key: str, msg: Any, now_ns: int) -> list[Out]:
+        if isinstance(msg, PlateForce) and msg.robot_id == self.id:
+            self.sensor.sample(msg.force_n, now_ns)
+        elif isinstance(msg, Odometry) and msg.robot_id == self.id:
+            self.odom = msg
+        elif isinstance(msg, VelocityCommand) and msg.robot_id == self.id:
+            self.target, self.holonomic, self.last_cmd_ns = (msg.v_mps, msg.omega_radps), False, now_ns
+        elif isinstance(msg, HolonomicCommand) and msg.robot_id == self.id:
+            self.target = (msg.vx_world_mps, msg.vy_world_mps)
+            self.holonomic, self.last_cmd_ns = True, now_ns
+        return []
+
+    def _setpoint(self, now_ns: int) -> tuple[float, float]:
+        stale = (self.last_cmd_ns is None
+                 or now_ns - self.last_cmd_ns > self.cfg.watchdog_s * 1e9)
+        if stale:
+            if not self.stopped_by_watchdog:
+                self.watchdog_trips += 1
+            self.stopped_by_watchdog = True
+            return 0.0, 0.0
+        self.stopped_by_watchdog = False
+        if self.holonomic:
+            heading = self.odom.heading_rad if self.odom else 0.0
+            return robot_level(self.target[0], self.target[1], heading, self.cfg.onboard)
+        return self.target
+
+    def on_timer(self, name: str, now_ns: int) -> list[Out]:
+        if name == "wheels":
+            v, w = self._setpoint(now_ns)
+            r = self.sc.robot
+            dt = 1.0 / self.cfg.wheel_rate_hz
+            v = max(-r.v_max_mps, min(r.v_max_mps, v))
+            w = max(-r.omega_max_radps, min(r.omega_max_radps, w))
+            dv = r.accel_max_mps2 * dt
+            self.v_out += max(-dv, min(dv, v - self.v_out))
+            self.omega_out = w
+            half = 0.5 * r.track_m * w
+            k = keys.wheels(self.run, self.id)
+            return [(k, WheelCommand(now_ns, self.next_seq(k), self.id, self.v_out - half,
+                                     self.v_out + half))]
+        if name == "force":
+            f = self.sensor.reading_n()
+            if f is None:
+                return []
+            k = keys.force(self.run, self.id)
+            return [(k, ForceReading(now_ns, self.next_seq(k), self.id, f))]
+        if name == "odom" and self.odom is not None:
+            o = self.odom
+            k = keys.odom(self.run, self.id)
+            return [(k, Odometry(now_ns, self.next_seq(k), self.id, o.x_m, o.y_m, o.heading_rad,
+                                 o.v_mps, o.omega_radps))]
+        return []
+
+
+def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:
+    if robot_id is None:
+        raise ValueError("robot_agent needs --robot-id")
+    return RobotAgentNode(sc, robot_id)

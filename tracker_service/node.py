@@ -1,0 +1,86 @@
+"""The UWB tracker: samples truth at its rate, two noisy tags per body.
+
+Tags sit as far apart as the body allows: the box's at the ends of its
+pushed face, a robot's at its front and back. Each tag gets isotropic
+Gaussian noise ``sigma_m``; with probability ``dropout`` a body's sample is
+lost and with ``outlier_prob`` a tag jumps by ``outlier_m`` in a random
+direction (multipath). The pose is the tags' midpoint and the heading their
+bearing: two tags ``L`` apart give a heading noise of about
+sqrt(2)*sigma/L rad (0.7 rad for 0.4 m and 0.2 m).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from testbed import keys
+from testbed.impair import stable_seed
+from testbed.messages import BodyState, TrackedPose, TruthState
+from testbed.node import Node, Out, Timer, period_ns
+from testbed.scenario import Scenario
+
+XY = tuple[float, float]
+
+
+class TrackerNode(Node):
+    name = "tracker"
+
+    def __init__(self, sc: Scenario) -> None:
+        super().__init__()
+        self.sc, self.run, self.cfg = sc, sc.run.run_id, sc.tracker
+        self.rng = stable_seed(sc.run.seed, "tracker")
+        self.truth: TruthState | None = None
+        inset = self.cfg.tag_inset_m
+        half_face = sc.box.width_m / 2 - inset
+        half_robot = sc.robot.length_m / 2 - inset
+        self.tags: dict[str, tuple[XY, ...]] = {"box": ((0.0, half_face), (0.0, -half_face))}
+        for i in sc.robot_ids:
+            self.tags[f"robot_{i}"] = ((half_robot, 0.0), (-half_robot, 0.0))
+
+    def subscriptions(self) -> list[str]:
+        return [keys.truth(self.run)]
+
+    def timers(self) -> list[Timer]:
+        return [Timer("sample", period_ns(self.cfg.rate_hz))]
+
+    def on_message(self, key: str, msg: Any, now_ns: int) -> list[Out]:
+        if isinstance(msg, TruthState):
+            self.truth = msg
+        return []
+
+    def _measure(self, b: BodyState, offsets: tuple[XY, ...]) -> tuple[XY, ...]:
+        c, s = math.cos(b.heading_rad), math.sin(b.heading_rad)
+        out = []
+        for ox, oy in offsets:
+            x = b.x_m + c * ox - s * oy + self.cfg.sigma_m * float(self.rng.standard_normal())
+            y = b.y_m + s * ox + c * oy + self.cfg.sigma_m * float(self.rng.standard_normal())
+            if self.cfg.outlier_prob and self.rng.random() < self.cfg.outlier_prob:
+                a = float(self.rng.uniform(-math.pi, math.pi))
+                x, y = x + self.cfg.outlier_m * math.cos(a), y + self.cfg.outlier_m * math.sin(a)
+            out.append((x, y))
+        return tuple(out)
+
+    def on_timer(self, name: str, now_ns: int) -> list[Out]:
+        if self.truth is None:
+            return []
+        out: list[Out] = []
+        for b in self.truth.bodies:
+            offsets = self.tags.get(b.name)
+            if offsets is None:
+                continue
+            if self.cfg.dropout and self.rng.random() < self.cfg.dropout:
+                continue
+            (x1, y1), (x2, y2) = tags = self._measure(b, offsets)
+            (ox1, oy1), (ox2, oy2) = offsets
+            heading = math.atan2(y1 - y2, x1 - x2) - math.atan2(oy1 - oy2, ox1 - ox2)
+            heading = math.remainder(heading, 2 * math.pi)
+            k = keys.tracked(self.run, b.name)
+            # stamp = when the truth was sampled, so receivers see the tracker's own lag
+            out.append((k, TrackedPose(self.truth.stamp_ns, self.next_seq(k), b.name,
+                                       0.5 * (x1 + x2), 0.5 * (y1 + y2), heading, tags, offsets)))
+        return out
+
+
+def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:
+    return TrackerNode(sc)
