@@ -225,7 +225,7 @@ def parse_scenario(text: str, overrides: list[str] | None = None, source: str = 
     if "text" in data:
         raise ConfigError("text: reserved key")
     sc = build(Scenario, data)
-    return replace(sc, text=text if not overrides else text + "\n# --set " + " ".join(overrides))
+    return replace(sc, text=text)  # the file as written; overrides are stored beside it
 
 
 def load_scenario(path: str | FsPath, overrides: list[str] | None = None) -> Scenario:

@@ -1,0 +1,294 @@
+"""The ``testbed`` command: run trials, run one node, record, inspect, inject."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+from pathlib import Path
+from typing import Any
+
+from testbed.config import ConfigError
+
+
+def _progress_printer(trial: int) -> Any:
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    last = [-10.0]
+
+    def show(t_s: float, st: Any) -> None:
+        if t_s - last[0] < 5.0:
+            return
+        last[0] = t_s
+        if st is None:
+            console.print(f"[dim]trial {trial + 1}  t={t_s:5.1f}s  waiting for the controller[/]")
+            return
+        state = f"HOLD ({st.hold_reason})" if st.holding else "run"
+        console.print(f"trial {trial + 1}  t={t_s:5.1f}s  e_CT={st.e_ct_m:+.2f} m  d={st.c[3]:.2f} m"
+                      f"  F_x={st.tau_m[0]:5.1f} N  s={st.progress_m:5.1f} m  {state}")
+
+    return show
+
+
+def cmd_run(a: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from testbed.analysis import TABLE_HEADER, metrics_table
+    from testbed.launch import run_sim_trial, run_zenoh_trial
+    from testbed.scenario import for_trial, load_scenario
+
+    base = load_scenario(a.scenario, a.set)
+    trials = a.trials if a.trials is not None else base.run.trials
+    out_dir = Path(a.out)
+    console = Console()
+    results = []
+    failed = False
+    for k in range(trials):
+        out = out_dir / f"trial{k + 1}.mcap"
+        console.print(f"[bold]trial {k + 1}/{trials}[/] ({a.runtime} runtime) -> {out}")
+        if a.runtime == "sim":
+            sc, pose = for_trial(base, k, a.seed)
+            res = run_sim_trial(sc, pose, out, a.set, _progress_printer(k))
+        else:
+            res = run_zenoh_trial(a.scenario, a.set, k, a.seed, out, _progress_printer(k))
+        res.trial = k
+        results.append(res)
+        unexpected = [d for d in res.deaths]
+        if unexpected:
+            failed = True
+            console.print(f"[red]processes died during the trial: {', '.join(unexpected)}[/]")
+        console.print(f"  ended: {res.ended} after {res.sim_s:.1f} s (wall {res.wall_s:.1f} s)")
+    table = Table(title=f"{a.scenario}: the paper's metrics (truth-based)")
+    for h in TABLE_HEADER:
+        table.add_column(h)
+    for row in metrics_table([(f"trial {r.trial + 1}", r.metrics) for r in results]):
+        table.add_row(*row)
+    console.print(table)
+    console.print("d is the cluster size of Sec. III (half the robot spacing); set point "
+                  f"{base.controller.c_d[3]} m.")
+    return 1 if failed else 0
+
+
+def cmd_node(a: argparse.Namespace, rest: list[str]) -> int:
+    import importlib
+
+    from testbed.nodeproc import main
+    from testbed.nodes import module_for
+
+    module, robot_id = module_for(a.name)
+    factory = importlib.import_module(f"{module}.node").build
+    if robot_id is not None and "--robot-id" not in rest:
+        rest = [*rest, "--robot-id", str(robot_id)]
+    return main(module, factory, rest)
+
+
+def cmd_router(a: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from testbed.transport.zenoh import Router
+
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with Router(tuple(a.listen), a.config):
+        print(f"router listening on {', '.join(a.listen)}", flush=True)
+        stop.wait()
+    return 0
+
+
+def cmd_info(a: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from testbed.mcaplog import read_records
+
+    stats: dict[str, list[int]] = {}
+    schemas: dict[str, str] = {}
+    with open(a.log, "rb") as f:
+        for rec in read_records(f):
+            stats.setdefault(rec.topic, []).append(rec.log_time_ns)
+            schemas[rec.topic] = rec.schema
+    table = Table(title=str(a.log))
+    for h in ("channel", "schema", "count", "rate [Hz]", "duration [s]", "max gap [s]"):
+        table.add_column(h)
+    t_all = [t for ts in stats.values() for t in ts]
+    for topic in sorted(stats):
+        ts = sorted(stats[topic])
+        dur = (ts[-1] - ts[0]) * 1e-9
+        gap = max((b - a_) * 1e-9 for a_, b in zip(ts, ts[1:])) if len(ts) > 1 else 0.0
+        rate = (len(ts) - 1) / dur if dur > 0 else 0.0
+        table.add_row(topic, schemas[topic], str(len(ts)), f"{rate:.1f}", f"{dur:.1f}", f"{gap:.3f}")
+    Console().print(table)
+    if t_all:
+        print(f"{len(t_all)} messages, {(max(t_all) - min(t_all)) * 1e-9:.1f} s")
+    return 0
+
+
+def cmd_analyze(a: argparse.Namespace) -> int:
+    import io
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from testbed.analysis import TABLE_HEADER, metrics, metrics_table, series_from_truth, truths_from_log
+    from testbed.mcaplog import read_metadata
+    from testbed.scenario import parse_scenario
+
+    rows = []
+    for path in a.logs:
+        data = Path(path).read_bytes()
+        md = read_metadata(io.BytesIO(data))
+        overrides = [o for o in md.get("overrides", "").split("\n") if o]
+        sc = parse_scenario(md.get("scenario", ""), overrides)
+        rows.append((Path(path).name, metrics(series_from_truth(truths_from_log(io.BytesIO(data)), sc), sc)))
+    table = Table(title="the paper's metrics (truth-based)")
+    for h in TABLE_HEADER:
+        table.add_column(h)
+    for row in metrics_table(rows):
+        table.add_row(*row)
+    Console().print(table)
+    return 0
+
+
+def cmd_recover(a: argparse.Namespace) -> int:
+    from testbed.recover import recover
+
+    n = recover(a.broken, a.fixed)
+    print(f"recovered {n} messages into {a.fixed}")
+    return 0
+
+
+_UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
+
+
+def parse_duration(text: str) -> float:
+    """``150ms`` -> 0.15 (seconds); plain numbers are seconds."""
+    m = re.fullmatch(r"\s*([0-9.]+)\s*(ms|us|s)?\s*", text)
+    if not m:
+        raise ConfigError(f"duration {text!r}: expected e.g. 150ms, 0.2s or 0.2")
+    return float(m.group(1)) * _UNITS[m.group(2) or "s"]
+
+
+def parse_percent(text: str) -> float:
+    m = re.fullmatch(r"\s*([0-9.]+)\s*(%)?\s*", text)
+    if not m:
+        raise ConfigError(f"probability {text!r}: expected e.g. 10% or 0.1")
+    v = float(m.group(1)) / (100.0 if m.group(2) else 1.0)
+    if not 0.0 <= v <= 1.0:
+        raise ConfigError(f"probability {text!r}: expected 0..100%")
+    return v
+
+
+def cmd_inject(a: argparse.Namespace) -> int:
+    import time
+
+    from testbed import keys
+    from testbed.impair import profile_from_dict
+    from testbed.messages import ImpairmentUpdate
+    from testbed.transport.zenoh import publish_once, zenoh_args_from
+
+    sender, sep, receiver = a.link.partition("->")
+    if not sep:
+        raise ConfigError(f"--link {a.link!r}: expected SENDER->RECEIVER, e.g. controller->robot_*")
+    fields: dict[str, Any] = {}
+    if a.delay is not None:
+        fields["delay_s"] = parse_duration(a.delay)
+    if a.jitter is not None:
+        fields["jitter_s"] = parse_duration(a.jitter)
+    if a.loss is not None:
+        fields["loss"] = parse_percent(a.loss)
+    if a.duplicate is not None:
+        fields["duplicate"] = parse_percent(a.duplicate)
+    if a.down:
+        fields["down"] = True
+    if a.jitter is not None and "distribution" not in fields:
+        fields["distribution"] = a.distribution
+    profile_from_dict(fields, "inject")  # validate here, before it goes out
+    toml = ", ".join(f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}"
+                     for k, v in fields.items())
+    toml_text = "\n".join(line.strip() for line in toml.split(", ")) if fields else ""
+    upd = ImpairmentUpdate(time.time_ns(), 0, sender.strip(), receiver.strip(), a.keys,
+                           a.profile or "", toml_text.replace("'", '"'))
+    if not fields and not a.profile:
+        raise ConfigError("inject: give --profile NAME or at least one of --delay --jitter --loss "
+                          "--duplicate --down")
+    publish_once(zenoh_args_from(a), [(keys.impair(a.run), upd)], sender="inject")
+    print(f"sent to {keys.impair(a.run)}: {sender}->{receiver} {a.keys} "
+          f"{a.profile or toml_text.replace(chr(10), ', ')}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from testbed.transport.zenoh import add_zenoh_args
+
+    p = argparse.ArgumentParser(prog="testbed", description=__doc__)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("run", help="run trials of a scenario and print the paper's metrics")
+    r.add_argument("scenario", nargs="?", default="deploy/scenarios/paper.toml")
+    r.add_argument("--runtime", choices=["zenoh", "sim"], default="zenoh")
+    r.add_argument("--trials", type=int, default=None)
+    r.add_argument("--seed", type=int, default=None)
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    r.add_argument("--out", default="out/run")
+    n = sub.add_parser("node", help="run one node (plant, tracker, controller, robot_<id>)")
+    n.add_argument("name")
+    ro = sub.add_parser("router", help="run a Zenoh router (a Python session in router mode)")
+    ro.add_argument("--listen", "-l", action="append", default=[], required=True)
+    ro.add_argument("--config", "-c", default=None)
+    sub.add_parser("record", help="record a run to MCAP (see testbed record --help)",
+                   add_help=False)
+    i = sub.add_parser("info", help="channels, counts, rates, gaps of a log")
+    i.add_argument("log")
+    an = sub.add_parser("analyze", help="the paper's metrics of one or more logs")
+    an.add_argument("logs", nargs="+")
+    rc = sub.add_parser("recover", help="salvage a truncated MCAP into a valid indexed file")
+    rc.add_argument("broken")
+    rc.add_argument("fixed")
+    ij = sub.add_parser("inject", help="change a link's impairment on a live run")
+    ij.add_argument("--run", required=True, help="run id, e.g. paper-t0")
+    ij.add_argument("--link", required=True, help="SENDER->RECEIVER, globs allowed")
+    ij.add_argument("--keys", default="**", help="key expression narrowing the link")
+    ij.add_argument("--profile", default=None, help="a profile named in the scenario")
+    ij.add_argument("--delay")
+    ij.add_argument("--jitter")
+    ij.add_argument("--distribution", default="normal", choices=["uniform", "normal", "pareto"])
+    ij.add_argument("--loss")
+    ij.add_argument("--duplicate")
+    ij.add_argument("--down", action="store_true")
+    add_zenoh_args(ij)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    if argv[:1] == ["record"]:
+        from testbed.recorder import main as record_main
+
+        return record_main(argv[1:])
+    p = build_parser()
+    if argv[:1] == ["node"]:
+        a, rest = p.parse_known_args(argv)
+        return _guard(lambda: cmd_node(a, rest))
+    a = p.parse_args(argv)
+    handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
+               "recover": cmd_recover, "inject": cmd_inject}[a.cmd]
+    return _guard(lambda: handler(a))
+
+
+def _guard(fn: Any) -> int:
+    try:
+        return int(fn())
+    except ConfigError as exc:
+        print(f"testbed: configuration error: {exc}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as exc:
+        print(f"testbed: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

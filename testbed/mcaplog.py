@@ -1,0 +1,145 @@
+"""MCAP recording and reading: one channel per key, msgpack payloads.
+
+Channels carry ``message_encoding = "msgpack"`` and a JSON Schema of the
+message type (``encoding = "jsonschema"``). ``log_time`` is the receive
+time, ``publish_time`` the message's ``stamp_ns``, ``sequence`` its ``seq``.
+Impairment decisions go to ``<run prefix>/link/<sender>-><receiver>``
+channels as :class:`~testbed.messages.LinkDecision`; run events to
+``<run prefix>/events``.
+
+The writer streams to any binary file object (tests use BytesIO), chunks
+with zstd, and :meth:`McapLog.flush` closes the open chunk so a killed
+recorder loses at most what came since.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import IO, Any
+
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from testbed.codec import DecodeError, decode, encode, json_schema, schema_name
+from testbed.messages import MESSAGE_TYPES, LinkDecision, RunEvent
+
+PROFILE = "coop-transport-testbed"
+
+
+class McapLog:
+    """Append messages to an MCAP stream."""
+
+    def __init__(self, stream: IO[bytes], metadata: dict[str, str] | None = None,
+                 chunk_size: int = 256 * 1024) -> None:
+        self.writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self.writer.start(profile=PROFILE, library="testbed")
+        self._schemas: dict[str, int] = {}
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self.count = 0
+        self.counts: dict[str, int] = {}
+        if metadata:
+            self.writer.add_metadata("run", {k: str(v) for k, v in sorted(metadata.items())})
+
+    def _schema_id(self, name: str) -> int:
+        sid = self._schemas.get(name)
+        if sid is None:
+            cls = MESSAGE_TYPES[name][0]
+            data = json.dumps(json_schema(cls), sort_keys=True).encode()
+            sid = self.writer.register_schema(name=name, encoding="jsonschema", data=data)
+            self._schemas[name] = sid
+        return sid
+
+    def _channel_id(self, topic: str, schema: str) -> int:
+        cid = self._channels.get(topic)
+        if cid is None:
+            cid = self.writer.register_channel(topic=topic, message_encoding="msgpack",
+                                               schema_id=self._schema_id(schema))
+            self._channels[topic] = cid
+        return cid
+
+    def write(self, topic: str, payload: bytes, schema: str, log_time_ns: int,
+              publish_time_ns: int, sequence: int) -> None:
+        cid = self._channel_id(topic, schema)
+        self.writer.add_message(channel_id=cid, log_time=log_time_ns, data=payload,
+                                publish_time=publish_time_ns, sequence=sequence & 0xFFFFFFFF)
+        self.count += 1
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def write_msg(self, topic: str, msg: Any, log_time_ns: int, payload: bytes | None = None) -> None:
+        self.write(topic, payload if payload is not None else encode(msg), schema_name(msg),
+                   log_time_ns, int(getattr(msg, "stamp_ns", log_time_ns)), int(getattr(msg, "seq", 0)))
+
+    def next_seq(self, topic: str) -> int:
+        n = self._seq.get(topic, 0)
+        self._seq[topic] = n + 1
+        return n
+
+    def event(self, run_prefix: str, kind: str, detail: str, now_ns: int) -> None:
+        topic = f"{run_prefix}/events"
+        self.write_msg(topic, RunEvent(now_ns, self.next_seq(topic), kind, detail), now_ns)
+
+    def flush(self) -> None:
+        self.writer.flush()
+
+    def close(self) -> None:
+        self.writer.finish()
+
+
+class McapSink:
+    """The simulation driver's recorder: every publish and every link decision."""
+
+    def __init__(self, log: McapLog, run_prefix: str, record_decisions: bool = True) -> None:
+        self.log = log
+        self.prefix = run_prefix
+        self.record_decisions = record_decisions
+
+    def on_publish(self, key: str, payload: bytes, msg: Any, sender: str, now_ns: int) -> None:
+        self.log.write_msg(key, msg, now_ns, payload)
+
+    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None:
+        if not self.record_decisions:
+            return
+        topic = f"{self.prefix}/link/{link}"
+        self.log.write_msg(topic, LinkDecision(now_ns, self.log.next_seq(topic), link, key,
+                                               action, delay_s), now_ns)
+
+
+@dataclass(frozen=True, slots=True)
+class Record:
+    topic: str
+    schema: str
+    log_time_ns: int
+    publish_time_ns: int
+    sequence: int
+    data: bytes
+
+    def message(self) -> Any:
+        return decode(self.data)
+
+
+def read_records(stream: IO[bytes], topics: list[str] | None = None) -> Iterator[Record]:
+    """All messages in log-time order (the file's index when it has one)."""
+    reader = make_reader(stream)
+    for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+        yield Record(channel.topic, schema.name if schema else "", message.log_time,
+                     message.publish_time, message.sequence, message.data)
+
+
+def read_messages(stream: IO[bytes], topics: list[str] | None = None) -> Iterator[tuple[Record, Any]]:
+    """Decoded messages; records that fail validation are skipped and counted by the caller."""
+    for rec in read_records(stream, topics):
+        try:
+            yield rec, rec.message()
+        except DecodeError:
+            continue
+
+
+def read_metadata(stream: IO[bytes]) -> dict[str, str]:
+    reader = make_reader(stream)
+    out: dict[str, str] = {}
+    for m in reader.iter_metadata():
+        out.update(m.metadata)
+    return out
