@@ -15,7 +15,7 @@ $(STAMP): $(PY) pyproject.toml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(VENV)/bin/testbed run deploy/scenarios/paper.toml --trials 3 --out out/paper
+	$(VENV)/bin/testbed run deploy/scenarios/paper.toml --trials 3 --parallel 3 --out out/paper
 
 test: $(STAMP)
 	$(PY) -m pytest -q

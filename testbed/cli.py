@@ -46,7 +46,7 @@ def cmd_run(a: argparse.Namespace) -> int:
     console = Console()
     results = []
     failed = False
-    for k in range(trials):
+    def one(k: int) -> Any:
         out = out_dir / f"trial{k + 1}.mcap"
         console.print(f"[bold]trial {k + 1}/{trials}[/] ({a.runtime} runtime) -> {out}")
         if a.runtime == "sim":
@@ -55,12 +55,21 @@ def cmd_run(a: argparse.Namespace) -> int:
         else:
             res = run_zenoh_trial(a.scenario, a.set, k, a.seed, out, _progress_printer(k))
         res.trial = k
-        results.append(res)
-        unexpected = [d for d in res.deaths]
-        if unexpected:
+        return res
+
+    if a.parallel > 1:
+        from concurrent.futures import ThreadPoolExecutor
+
+        with ThreadPoolExecutor(a.parallel) as pool:  # each trial has its own router and run id
+            results = list(pool.map(one, range(trials)))
+    else:
+        results = [one(k) for k in range(trials)]
+    for res in results:
+        if res.deaths:
             failed = True
-            console.print(f"[red]processes died during the trial: {', '.join(unexpected)}[/]")
-        console.print(f"  ended: {res.ended} after {res.sim_s:.1f} s (wall {res.wall_s:.1f} s)")
+            console.print(f"[red]trial {res.trial + 1}: processes died: {', '.join(res.deaths)}[/]")
+        console.print(f"trial {res.trial + 1} ended: {res.ended} after {res.sim_s:.1f} s "
+                      f"(wall {res.wall_s:.1f} s)")
     table = Table(title=f"{a.scenario}: the paper's metrics (truth-based)")
     for h in TABLE_HEADER:
         table.add_column(h)
@@ -234,6 +243,7 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--seed", type=int, default=None)
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     r.add_argument("--out", default="out/run")
+    r.add_argument("--parallel", type=int, default=1, help="trials run at once (Zenoh runtime)")
     n = sub.add_parser("node", help="run one node (plant, tracker, controller, robot_<id>)")
     n.add_argument("name")
     ro = sub.add_parser("router", help="run a Zenoh router (a Python session in router mode)")

@@ -1,0 +1,99 @@
+import dataclasses
+import math
+import typing
+
+import msgpack
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from testbed.codec import DecodeError, decode, encode, json_schema
+from testbed.messages import MESSAGE_TYPES, ControllerStatus, ForceReading, TruthState
+
+finite = st.floats(allow_nan=False, allow_infinity=False, width=64)
+ints = st.integers(min_value=-(2**63), max_value=2**63 - 1)
+
+
+def strategy_for(tp):
+    if tp is float:
+        return finite
+    if tp is int:
+        return ints
+    if tp is bool:
+        return st.booleans()
+    if tp is str:
+        return st.text(max_size=20)
+    if dataclasses.is_dataclass(tp):
+        hints = typing.get_type_hints(tp)
+        return st.builds(tp, **{f.name: strategy_for(hints[f.name]) for f in dataclasses.fields(tp)})
+    args = typing.get_args(tp)
+    if len(args) == 2 and args[1] is Ellipsis:
+        return st.lists(strategy_for(args[0]), max_size=5).map(tuple)
+    return st.tuples(*[strategy_for(a) for a in args])
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGE_TYPES))
+@settings(max_examples=60)
+@given(data=st.data())
+def test_round_trip_every_message_type(name, data):
+    msg = data.draw(strategy_for(MESSAGE_TYPES[name][0]))
+    assert decode(encode(msg)) == msg
+
+
+@settings(max_examples=3000)
+@given(st.binary(max_size=200))
+def test_random_bytes_raise_only_decode_error(blob):
+    try:
+        decode(blob)
+    except DecodeError:
+        pass
+
+
+@settings(max_examples=1500)
+@given(st.data())
+def test_mutated_valid_messages_raise_only_decode_error(data):
+    payload = bytearray(encode(ForceReading(1, 2, 1, 3.5)))
+    for _ in range(data.draw(st.integers(1, 4))):
+        i = data.draw(st.integers(0, len(payload) - 1))
+        payload[i] = data.draw(st.integers(0, 255))
+    try:
+        decode(bytes(payload))
+    except DecodeError:
+        pass
+
+
+@pytest.mark.parametrize("bad, match", [
+    (["tb.ForceReading", 1, [1, 2, 1, float("nan")]], "finite"),
+    (["tb.ForceReading", 1, [1, 2, 1, float("inf")]], "finite"),
+    (["tb.ForceReading", 1, [1, 2, True, 3.0]], "integer"),
+    (["tb.ForceReading", 1, [1, 2, 1]], "4 fields"),
+    (["tb.ForceReading", 2, [1, 2, 1, 3.0]], "version"),
+    (["tb.Nope", 1, []], "known schema"),
+    ({"a": 1}, "schema, version"),
+])
+def test_validation_names_the_problem(bad, match):
+    with pytest.raises(DecodeError, match=match):
+        decode(msgpack.packb(bad))
+
+
+def test_fixed_shapes_are_enforced():
+    st6 = ControllerStatus(0, 0, 0.0, 0.0, 0.0, 0.0, False, *([(0.0,) * 6] * 7), (0.0, 0.0, 0.0),
+                           False, "", ())
+    wire = msgpack.unpackb(encode(st6))
+    wire[2][7] = [0.0] * 5  # tau_d with five entries
+    with pytest.raises(DecodeError, match="tau_d"):
+        decode(msgpack.packb(wire))
+
+
+def test_nested_bodies_are_validated():
+    wire = msgpack.unpackb(encode(TruthState(1, 0, ())))
+    wire[2][2] = [["box", 0.0, 0.0, "north", 0.0, 0.0, 0.0]]
+    with pytest.raises(DecodeError, match=r"bodies\[0\].heading_rad"):
+        decode(msgpack.packb(wire))
+
+
+def test_json_schema_lists_fields_in_wire_order():
+    s = json_schema(ForceReading)
+    assert s["x-field-order"] == ["stamp_ns", "seq", "robot_id", "force_n"]
+    assert s["properties"]["force_n"] == {"type": "number"}
+    assert not math.isnan(decode(encode(ForceReading(0, 0, 1, 1.0))).force_n)
