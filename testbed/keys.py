@@ -86,7 +86,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/robot/<id>/wheels", "WheelCommand", "robot_<id>", "plant"),
     ("tb/<run>/robot/<id>/force", "ForceReading", "robot_<id>", "controller"),
     ("tb/<run>/robot/<id>/odom", "Odometry", "robot_<id>", "controller"),
-    ("tb/<run>/robot/<id>/cmd", "VelocityCommand | HolonomicCommand", "controller", "robot_<id>"),
+    ("tb/<run>/robot/<id>/cmd", "VelocityCommand or HolonomicCommand", "controller", "robot_<id>"),
     ("tb/<run>/tracker/<body>", "TrackedPose", "tracker", "controller"),
     ("tb/<run>/controller/status", "ControllerStatus", "controller", "launcher, recorder"),
     ("tb/<run>/events", "RunEvent", "launcher, any node", "recorder"),
