@@ -197,6 +197,78 @@ def _wait_alive(session: Any, run_id: str, names: list[str], timeout_s: float) -
     return seen
 
 
+class ZenohSystem:
+    """A router in this process plus node processes connected to it.
+
+    ``with ZenohSystem(...) as sys_:`` gives ``sys_.session`` (the router's
+    own session, usable to publish and subscribe) and ``sys_.start(names)``.
+    Everything is stopped on exit.
+    """
+
+    def __init__(self, scenario_path: str, overrides: list[str], trial: int, seed: int | None,
+                 log_dir: Path) -> None:
+        from testbed.transport.zenoh import Router
+
+        self.scenario_path, self.overrides, self.trial, self.seed = scenario_path, overrides, trial, seed
+        self.sc, _ = for_trial(load_scenario(scenario_path, overrides), trial, seed)
+        self.run_id = self.sc.run.run_id
+        self.endpoint = f"tcp/127.0.0.1:{free_port()}"
+        self.log_dir = log_dir
+        self.procs: list[Proc] = []
+        self.epoch_ns = time.time_ns()
+        self._router = Router((self.endpoint,))
+        self.session: Any = None
+
+    def __enter__(self) -> ZenohSystem:
+        self.session = self._router.__enter__()
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        try:
+            stop_all([p for p in self.procs if p.name != "recorder"])
+            stop_all([p for p in self.procs if p.name == "recorder"])
+        finally:
+            self._router.__exit__(*exc)
+
+    def start_recorder(self, out: Path) -> None:
+        argv = [sys.executable, "-m", "testbed.recorder", "--run", self.run_id, "--out", str(out),
+                "--scenario", self.scenario_path, "--seed", str(self.sc.run.seed),
+                "--mode", "client", "--connect", self.endpoint]
+        for o in self.overrides:
+            argv += ["--set", o]
+        out.parent.mkdir(parents=True, exist_ok=True)
+        self.procs.append(spawn("recorder", argv, self.log_dir))
+        if "recorder" not in self.wait_alive(["recorder"], 20.0):
+            raise RuntimeError(f"recorder did not come up; see {self.log_dir}/recorder.log")
+
+    def start(self, names: list[str], timeout_s: float = 30.0) -> None:
+        for n in names:
+            self.procs.append(spawn(n, node_argv(n, self.scenario_path, self.overrides, self.trial,
+                                                 self.seed, self.endpoint, self.epoch_ns),
+                                    self.log_dir))
+        missing = sorted(set(names) - self.wait_alive(names, timeout_s))
+        if missing:
+            raise RuntimeError(f"nodes did not come up: {missing}; see {self.log_dir}")
+
+    def wait_alive(self, names: list[str], timeout_s: float) -> set[str]:
+        return _wait_alive(self.session, self.run_id, names, timeout_s)
+
+    def kill(self, name: str, sig: int = signal.SIGKILL) -> None:
+        for p in self.procs:
+            if p.name == name and p.popen.poll() is None:
+                os.kill(p.popen.pid, sig)
+                p.popen.wait(5)
+
+    def dead(self) -> list[str]:
+        return [p.name for p in self.procs if p.popen.poll() is not None]
+
+    def event(self, kind: str, detail: str, seq: int) -> None:
+        from testbed.codec import encode
+
+        self.session.put(keys.events(self.run_id),
+                         encode(RunEvent(time.time_ns(), seq, kind, detail)), attachment=b"launcher")
+
+
 def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: int | None,
                     out: Path, progress: Progress | None = None,
                     kill_after: dict[str, float] | None = None) -> TrialOutcome:
@@ -205,47 +277,22 @@ def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: 
     The launcher's own session is the router (``tcp/127.0.0.1:<free port>``);
     every node connects to it in client mode with scouting off.
     ``kill_after`` maps node names to seconds after start to SIGKILL them
-    (fault-injection for tests).
+    (fault injection for tests).
     """
-    from testbed.transport.zenoh import Router, Subscriber
+    from testbed.transport.zenoh import Subscriber
 
     t_wall = time.perf_counter()
-    base = load_scenario(scenario_path, overrides)
-    sc, _ = for_trial(base, trial, seed)
-    run_id = sc.run.run_id
-    endpoint = f"tcp/127.0.0.1:{free_port()}"
-    log_dir = out.parent / f"{out.stem}-logs"
-    procs: list[Proc] = []
-    deaths: list[str] = []
     monitor = Monitor()
     ended = "timeout"
-    with Router((endpoint,)) as session:
-        status_sub = Subscriber(session, keys.status(run_id))
-        rec_argv = [sys.executable, "-m", "testbed.recorder", "--run", run_id, "--out", str(out),
-                    "--scenario", scenario_path, "--seed", str(sc.run.seed), "--mode", "client",
-                    "--connect", endpoint]
-        for o in overrides:
-            rec_argv += ["--set", o]
-        out.parent.mkdir(parents=True, exist_ok=True)
-        procs.append(spawn("recorder", rec_argv, log_dir))
+    deaths: list[str] = []
+    with ZenohSystem(scenario_path, overrides, trial, seed, out.parent / f"{out.stem}-logs") as zs:
+        sc = zs.sc
+        status_sub = Subscriber(zs.session, keys.status(zs.run_id))
         try:
-            if "recorder" not in _wait_alive(session, run_id, ["recorder"], 20.0):
-                raise RuntimeError(f"recorder did not come up; see {log_dir}/recorder.log")
-            epoch = time.time_ns()
-            names = node_names(sc)
-            for n in names:
-                procs.append(spawn(n, node_argv(n, scenario_path, overrides, trial, seed,
-                                                endpoint, epoch), log_dir))
-            up = _wait_alive(session, run_id, names, 30.0)
-            missing = sorted(set(names) - up)
-            if missing:
-                raise RuntimeError(f"nodes did not come up: {missing}; see {log_dir}")
+            zs.start_recorder(out)
+            zs.start(node_names(sc))
             start = time.monotonic()
-            ev_key = keys.events(run_id)
-            from testbed.codec import encode
-
-            session.put(ev_key, encode(RunEvent(time.time_ns(), 0, "trial", "start")),
-                        attachment=b"launcher")
+            zs.event("trial", "start", 0)
             pending_kills = dict(kill_after or {})
             next_report = start
             while True:
@@ -260,13 +307,9 @@ def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: 
                         monitor.on_status(msg)
                 for name, at in list(pending_kills.items()):
                     if elapsed >= at:
-                        for p in procs:
-                            if p.name == name and p.popen.poll() is None:
-                                os.kill(p.popen.pid, signal.SIGKILL)
+                        zs.kill(name)
                         del pending_kills[name]
-                for p in procs:
-                    if p.popen.poll() is not None and p.name not in deaths:
-                        deaths.append(p.name)
+                deaths = zs.dead()
                 if progress and now >= next_report:
                     progress(elapsed, monitor.last)
                     next_report += 1.0
@@ -279,16 +322,11 @@ def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: 
                     ended = "recorder died"
                     break
                 time.sleep(0.02)
-            session.put(ev_key, encode(RunEvent(time.time_ns(), 1, "trial", f"end: {ended}")),
-                        attachment=b"launcher")
+            zs.event("trial", f"end: {ended}", 1)
             time.sleep(0.3)  # let the recorder take the last messages
         finally:
-            nodes = [p for p in procs if p.name != "recorder"]
-            stop_all(nodes)
-            stop_all([p for p in procs if p.name == "recorder"])
             status_sub.close()
-    sim_s = time.perf_counter() - t_wall
     with open(out, "rb") as f:
         m = metrics(series_from_truth(truths_from_log(f), sc), sc)
-    return TrialOutcome(trial, out, m, time.perf_counter() - t_wall, sim_s, ended, deaths,
-                        monitor.last)
+    wall = time.perf_counter() - t_wall
+    return TrialOutcome(trial, out, m, wall, wall, ended, deaths, monitor.last)

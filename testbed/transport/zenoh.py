@@ -224,9 +224,10 @@ class ZenohRunner:
                     self._put(self.node.on_peer(peer, alive, now))
                 while timers and timers[0][0] <= now:
                     due, i, t = heapq.heappop(timers)
-                    # a late loop catches up tick by tick so node time stays exact
+                    # a late loop catches up tick by tick (no tick is skipped), but each
+                    # tick sees the real time: stamps say when content was computed
                     heapq.heappush(timers, (due + t.period_ns, i, t))
-                    self._put(self.node.on_timer(t.name, due))
+                    self._put(self.node.on_timer(t.name, max(due, self.clock())))
                 while self._pending and self._pending[0][0] <= now:
                     _, _, key, data = heapq.heappop(self._pending)
                     self._deliver(key, data, now)

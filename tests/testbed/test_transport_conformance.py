@@ -11,7 +11,8 @@ import numpy as np
 import pytest
 
 from testbed.impair import LinkProfile
-from tests.helpers import ZenohPair, run_sim
+from testbed.probe import run_sim_pair as run_sim
+from testbed.probe import run_zenoh_pair
 
 DRIVERS = ["sim", "zenoh"]
 
@@ -19,7 +20,7 @@ DRIVERS = ["sim", "zenoh"]
 def run(driver, profile, **kw):
     if driver == "sim":
         return run_sim(profile, **kw)
-    return ZenohPair(profile, **kw).run()
+    return run_zenoh_pair(profile, **kw)
 
 
 def binomial_99(n, p):
