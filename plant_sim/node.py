@@ -16,8 +16,11 @@ class PlantNode(Node):
 
     name = "plant"
 
-    def __init__(self, sc: Scenario, box_pose: tuple[float, float, float]) -> None:
+    def __init__(self, sc: Scenario, box_pose: tuple[float, float, float],
+                 robot_poses: list[tuple[float, float, float]] | None = None) -> None:
+        """``robot_poses`` overrides the scenario's placement (any number of robots)."""
         super().__init__()
+        self.robot_poses = robot_poses
         self.sc = sc
         self.run = sc.run.run_id
         self.box_pose = box_pose
@@ -28,12 +31,12 @@ class PlantNode(Node):
 
     def reset(self) -> None:
         """Rebuild the space from scratch: pymunk caches impulses otherwise."""
-        self.world = World(self.sc.box, self.sc.robot, self.sc.plant, self.box_pose,
-                           robot_start_poses(self.sc, self.box_pose))
+        poses = self.robot_poses or robot_start_poses(self.sc, self.box_pose)
+        self.world = World(self.sc.box, self.sc.robot, self.sc.plant, self.box_pose, poses)
         self.steps = 0
 
     def subscriptions(self) -> list[str]:
-        return [keys.wheels(self.run, i) for i in self.sc.robot_ids]
+        return [keys.wheels(self.run, rs.robot_id) for rs in self.world.robots]
 
     def timers(self) -> list[Timer]:
         return [Timer("step", period_ns(self.sc.plant.rate_hz))]
@@ -49,21 +52,25 @@ class PlantNode(Node):
         self.steps += 1
         out: list[Out] = []
         if self.steps % self.every_truth == 0:
-            bodies = tuple(BodyState(n, b.position.x, b.position.y, b.angle, b.velocity.x,
-                                     b.velocity.y, b.angular_velocity) for n, b in w.bodies())
+            bodies = tuple(_state(n, b) for n, b in w.bodies())
             k = keys.truth(self.run)
             out.append((k, TruthState(now_ns, self.next_seq(k), bodies)))
         for rs in w.robots:
             if self.steps % self.every_plate == 0:
                 k = keys.plate(self.run, rs.robot_id)
-                out.append((k, PlateForce(now_ns, self.next_seq(k), rs.robot_id,
-                                          rs.last_plate_force_n, w.plate_angle_rad(rs),
-                                          rs.plate_contact)))
+                force_n, contact = w.plate_force(rs)
+                out.append((k, PlateForce(now_ns, self.next_seq(k), rs.robot_id, force_n,
+                                          w.plate_angle_rad(rs), contact)))
             if self.steps % self.every_odom == 0:
                 k = keys.plant_odom(self.run, rs.robot_id)
                 out.append((k, Odometry(now_ns, self.next_seq(k), rs.robot_id, rs.odom[0],
                                         rs.odom[1], rs.odom[2], rs.odom_v_mps, rs.odom_omega_radps)))
         return out
+
+
+def _state(name: str, b: Any) -> BodyState:
+    p, v = b.position, b.velocity  # pymunk properties are costly: read each once
+    return BodyState(name, p.x, p.y, b.angle, v.x, v.y, b.angular_velocity)
 
 
 def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:

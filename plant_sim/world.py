@@ -15,13 +15,18 @@ Model, and why:
   :meth:`World._set_box_limits`), so a push off the centre both turns and
   slides the box, as a real one does.
 * Robots: the wheels' own speed loop ramps wheel surface speeds toward their
-  set points at the acceleration limit; the tyres pass at most
-  mu_traction*m*g of force to the body (beyond that they slip, and the
-  odometry, which counts wheel turns, runs ahead of the body). A lateral
-  force up to mu_lateral*m*g cancels side slip each step.
+  set points at the acceleration limit (updated at ``drive_rate_hz``). The
+  tyres are a kinematic "ground" body moving at the wheel speeds, tied to the
+  robot by a PivotJoint and a GearJoint with ``max_bias = 0``: the solver
+  drives the robot's velocity to the wheels' with at most mu_traction*m*g of
+  force (a friction circle: longitudinal and lateral share it, so there is no
+  side slip below it) and the matching skid-steer torque. Beyond it the
+  wheels slip and the odometry, which counts wheel turns, runs ahead of the
+  body. Doing this in the solver, not in Python, keeps stepping near bare
+  pymunk speed.
 * A force plate on a hinge at each robot's front, limited travel and a weak
   centring spring; it senses the contact impulse with the box along its own
-  normal. The robot's body and other robots collide too, so a robot that
+  normal, sampled when the plant publishes it. The robot's body and other robots collide too, so a robot that
   slides off the end of the box hits it with its corner.
 """
 
@@ -56,16 +61,14 @@ class RobotState:
     robot_id: int
     body: pymunk.Body
     plate: pymunk.Body
+    ground: pymunk.Body
     left_set_mps: float = 0.0
     right_set_mps: float = 0.0
     left_mps: float = 0.0
     right_mps: float = 0.0
-    plate_impulse: float = 0.0
-    plate_contact: bool = False
     odom: list[float] = field(default_factory=lambda: [0.0, 0.0, 0.0])
     odom_v_mps: float = 0.0
     odom_omega_radps: float = 0.0
-    last_plate_force_n: float = 0.0
 
 
 class World:
@@ -105,11 +108,8 @@ class World:
         self.robots: list[RobotState] = []
         for i, pose in enumerate(robot_poses, start=1):
             self.robots.append(self._add_robot(i, pose))
-        self._by_plate_shape: dict[pymunk.Shape, RobotState] = {}
-        for rs in self.robots:
-            for s in rs.plate.shapes:
-                self._by_plate_shape[s] = rs
-        self.space.on_collision(PLATE, BOX, post_solve=self._plate_contact)
+        self.drive_every = max(1, round(plant.rate_hz / plant.drive_rate_hz))
+        self.steps = 0
         if plant.walls:
             self._add_walls(plant.walls)
         self._set_box_limits()
@@ -138,8 +138,17 @@ class World:
         hinge = pymunk.PivotJoint(body, plate, hinge_local, (-r.plate_depth_m / 2, 0.0))
         limit = pymunk.RotaryLimitJoint(body, plate, -r.plate_travel_rad, r.plate_travel_rad)
         spring = pymunk.DampedRotarySpring(body, plate, 0.0, 2.0, 0.5)
-        self.space.add(body, shape, plate, pshape, hinge, limit, spring)
-        rs = RobotState(robot_id, body, plate)
+        ground = pymunk.Body(body_type=pymunk.Body.KINEMATIC)
+        ground.position = body.position
+        m = r.mass_kg + r.plate_mass_kg
+        traction = pymunk.PivotJoint(ground, body, (0, 0), (0, 0))
+        traction.max_force = r.mu_traction * m * self.cfg.gravity_mps2
+        steer = pymunk.GearJoint(ground, body, 0.0, 1.0)
+        steer.max_force = traction.max_force * r.track_m / 2  # skid-steer torque limit
+        for j in (traction, steer):
+            j.max_bias = 0.0
+        self.space.add(body, shape, plate, pshape, hinge, limit, spring, ground, traction, steer)
+        rs = RobotState(robot_id, body, plate, ground)
         rs.odom = [pose[0], pose[1], pose[2]]
         return rs
 
@@ -152,15 +161,19 @@ class World:
             seg.friction = 0.5
             self.space.add(seg)
 
-    def _plate_contact(self, arbiter: pymunk.Arbiter, space: pymunk.Space, data: object) -> None:
-        plate_shape = arbiter.shapes[0] if arbiter.shapes[0].collision_type == PLATE else arbiter.shapes[1]
-        rs = self._by_plate_shape.get(plate_shape)
-        if rs is None:
-            return
+    def plate_force(self, rs: RobotState) -> tuple[float, bool]:
+        """Force along the plate's normal from its contact with the box, last step [N]."""
         n = rs.plate.rotation_vector  # plate normal (its local +x) in the world
-        j = arbiter.total_impulse
-        rs.plate_impulse += abs(j.x * n.x + j.y * n.y)
-        rs.plate_contact = True
+        total = [0.0, False]
+
+        def each(arb: pymunk.Arbiter) -> None:
+            if any(sh.collision_type == BOX for sh in arb.shapes):
+                j = arb.total_impulse
+                total[0] += abs(j.x * n.x + j.y * n.y)
+                total[1] = True
+
+        rs.plate.each_arbiter(each)
+        return total[0] / self.dt_s, bool(total[1])
 
     # -- stepping --------------------------------------------------------
     def _set_box_limits(self) -> None:
@@ -196,44 +209,35 @@ class World:
         rs.left_set_mps = max(-vmax, min(vmax, left_mps))
         rs.right_set_mps = max(-vmax, min(vmax, right_mps))
 
-    def _drive(self, rs: RobotState) -> None:
-        r, dt, g = self.robot_cfg, self.dt_s, self.cfg.gravity_mps2
+    def _drive(self, rs: RobotState, dt: float) -> None:
+        """Ramp the wheels and move the ground body for the next ``dt`` seconds."""
+        r = self.robot_cfg
         dv = r.accel_max_mps2 * dt
         rs.left_mps += max(-dv, min(dv, rs.left_set_mps - rs.left_mps))
         rs.right_mps += max(-dv, min(dv, rs.right_set_mps - rs.right_mps))
         v_w = 0.5 * (rs.left_mps + rs.right_mps)
         w_w = (rs.right_mps - rs.left_mps) / r.track_m
-        b = rs.body
-        fwd = b.rotation_vector
-        lat = fwd.perpendicular()
-        vel = b.velocity
-        v_long, v_lat = vel.dot(fwd), vel.dot(lat)
-        m = r.mass_kg + r.plate_mass_kg
-        f_trac = r.mu_traction * m * g
-        f_long = max(-f_trac, min(f_trac, m * (v_w - v_long) / dt))
-        f_lat = max(-r.mu_lateral * m * g, min(r.mu_lateral * m * g, -m * v_lat / dt))
-        t_max = f_trac * r.track_m / 2
-        torque = max(-t_max, min(t_max, b.moment * (w_w - b.angular_velocity) / dt))
-        b.apply_force_at_local_point((f_long, f_lat), (0.0, 0.0))
-        b.torque += torque
+        # the heading at mid-interval: the wheels push along where the robot will point
+        th = rs.body.angle + 0.5 * w_w * dt
+        rs.ground.velocity = (v_w * math.cos(th), v_w * math.sin(th))
+        rs.ground.angular_velocity = w_w
         # odometry counts wheel turns: it drifts with scale error and gyro-like bias
         v_o = v_w * (1.0 + r.odom_scale_error)
         w_o = w_w * (1.0 + r.odom_scale_error) + r.odom_omega_bias_radps
-        th = rs.odom[2] + 0.5 * w_o * dt
-        rs.odom[0] += v_o * math.cos(th) * dt
-        rs.odom[1] += v_o * math.sin(th) * dt
+        tho = rs.odom[2] + 0.5 * w_o * dt
+        rs.odom[0] += v_o * math.cos(tho) * dt
+        rs.odom[1] += v_o * math.sin(tho) * dt
         rs.odom[2] = math.remainder(rs.odom[2] + w_o * dt, 2 * math.pi)
         rs.odom_v_mps, rs.odom_omega_radps = v_o, w_o
 
     def step(self) -> None:
-        self._set_box_limits()
-        for rs in self.robots:
-            self._drive(rs)
-            rs.plate_impulse = 0.0
-            rs.plate_contact = False
+        if self.steps % self.drive_every == 0:
+            self._set_box_limits()
+            dt = self.dt_s * self.drive_every
+            for rs in self.robots:
+                self._drive(rs, dt)
         self.space.step(self.dt_s)
-        for rs in self.robots:
-            rs.last_plate_force_n = rs.plate_impulse / self.dt_s
+        self.steps += 1
         self.time_s += self.dt_s
 
     # -- reading -----------------------------------------------------------

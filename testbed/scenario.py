@@ -70,6 +70,7 @@ class RobotConfig:
 @dataclass(frozen=True, slots=True)
 class PlantConfig:
     rate_hz: float = 240.0
+    drive_rate_hz: float = 60.0  # the wheels' speed loop and the friction-state update
     truth_rate_hz: float = 60.0
     plate_rate_hz: float = 60.0
     odom_rate_hz: float = 30.0
@@ -197,7 +198,7 @@ class Scenario:
             raise ConfigError("robots: expected 2 (the shipped cluster definition is two-robot)")
         if self.box.mu_kinetic > self.box.mu_static:
             raise ConfigError("box.mu_kinetic: expected <= box.mu_static")
-        for name in ("truth_rate_hz", "plate_rate_hz", "odom_rate_hz"):
+        for name in ("drive_rate_hz", "truth_rate_hz", "plate_rate_hz", "odom_rate_hz"):
             ratio = self.plant.rate_hz / getattr(self.plant, name)
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ConfigError(f"plant.{name}: expected a divisor of plant.rate_hz "

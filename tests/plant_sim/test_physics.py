@@ -93,7 +93,7 @@ def test_steady_straight_push_plate_force_equals_kinetic_friction():
     w = world([behind_box()])
     w.set_wheels(1, 0.2, 0.2)
     forces = []
-    run(w, 6.0, lambda w: forces.append(w.robots[0].last_plate_force_n) if w.time_s > 3.0 else None)
+    run(w, 6.0, lambda w: forces.append(w.plate_force(w.robots[0])[0]) if w.time_s > 3.0 else None)
     assert w.box.velocity.x > 0.15
     kinetic = BOX.mu_kinetic * BOX.mass_kg * G
     assert np.mean(forces) == pytest.approx(kinetic, rel=0.05)
@@ -107,8 +107,9 @@ def test_beyond_traction_the_wheels_slip():
     r = RobotConfig()
     limit = r.mu_traction * (r.mass_kg + r.plate_mass_kg) * G
     assert w.box.velocity.length < 1e-3  # the box does not move
-    assert rs.last_plate_force_n <= 1.05 * limit  # force bounded by traction
-    assert rs.last_plate_force_n > 0.8 * limit
+    f, contact = w.plate_force(rs)
+    assert contact and f <= 1.05 * limit  # force bounded by traction
+    assert f > 0.8 * limit
     assert rs.left_mps == pytest.approx(0.5)  # wheels spin at speed: they slip
     assert rs.odom[0] - behind_box()[0] > 0.5  # and odometry runs away from the truth
 
