@@ -36,7 +36,12 @@ class HybridParams:
     ``selection``: 1 = position control (S), 0 = force control (S').
     ``kp_force`` [(m/s)/N or (rad/s)/(N m)], ``kff`` (same units),
     ``kp_pos`` [1/s], ``ki_pos`` [1/s^2] (0 = off, the paper's law).
-    ``theta_rate_max_radps`` is the command conditioner on theta_c of eq. (16).
+    ``theta_rate_max_radps`` is the command conditioner on theta_c of eq. (16);
+    ``theta_c_max_rad`` (off by default) extends it: beyond that formation
+    angle relative to the box the theta_c command turns back toward the bound
+    at ``theta_c_restore_per_s``, so one robot cannot fall behind the other
+    and lose the box (the disengagement the paper's conditioner guards
+    against).
     """
 
     kp_force: tuple[float, ...] = (0.004, 0.0, 0.03, 0.0, 0.0, 0.0)
@@ -45,6 +50,8 @@ class HybridParams:
     ki_pos: tuple[float, ...] = _vec6(0.0)
     selection: tuple[float, ...] = (0.0, 1.0, 0.0, 1.0, 1.0, 1.0)
     theta_rate_max_radps: float = 0.3
+    theta_c_max_rad: float = math.inf
+    theta_c_restore_per_s: float = 0.5
     integral_limit: float = 0.5
     object_motion_ff: bool = True
 
@@ -114,14 +121,22 @@ def selection_matrices(selection: tuple[float, ...]) -> tuple[Array, Array]:
     return s, np.eye(len(selection)) - s
 
 
-def condition_theta_rate(cdot_f: Array, theta_rate_max_radps: float) -> Array:
+def condition_theta_rate(cdot_f: Array, theta_rate_max_radps: float, theta_c_rad: float = 0.0,
+                         theta_c_max_rad: float = math.inf, restore_per_s: float = 0.5) -> Array:
     """The command conditioner: limit the theta_c rate so robots stay engaged.
 
     >>> condition_theta_rate(np.array([0.1, 0, 0.9, 0, 0, 0]), 0.3).tolist()
     [0.1, 0.0, 0.3, 0.0, 0.0, 0.0]
+    >>> condition_theta_rate(np.array([0.1, 0, 0.2, 0, 0, 0]), 0.3, 0.5, 0.4, 1.0).round(6).tolist()
+    [0.1, 0.0, -0.1, 0.0, 0.0, 0.0]
     """
     out = cdot_f.copy()
-    out[2] = max(-theta_rate_max_radps, min(theta_rate_max_radps, out[2]))
+    w = out[2]
+    if theta_c_rad > theta_c_max_rad:
+        w = min(w, -restore_per_s * (theta_c_rad - theta_c_max_rad))
+    elif theta_c_rad < -theta_c_max_rad:
+        w = max(w, -restore_per_s * (theta_c_rad + theta_c_max_rad))
+    out[2] = max(-theta_rate_max_radps, min(theta_rate_max_radps, w))
     return out
 
 
@@ -162,7 +177,8 @@ def hybrid_step(p: HybridParams, state: HybridState, angular: tuple[bool, ...], 
     """
     s, s_prime = selection_matrices(p.selection)
     cdot_f = condition_theta_rate(force_law(tau_d, tau_m, np.array(p.kp_force), np.array(p.kff)),
-                                  p.theta_rate_max_radps)
+                                  p.theta_rate_max_radps, float(c[2]), p.theta_c_max_rad,
+                                  p.theta_c_restore_per_s)
     cdot_p = position_law(c_d, c, np.array(p.kp_pos), angular)
     integral = state.integral
     if any(p.ki_pos):
