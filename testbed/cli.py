@@ -193,6 +193,7 @@ def parse_percent(text: str) -> float:
 
 
 def cmd_inject(a: argparse.Namespace) -> int:
+    import json
     import time
 
     from testbed import keys
@@ -216,18 +217,16 @@ def cmd_inject(a: argparse.Namespace) -> int:
         fields["down"] = True
     if a.jitter is not None and "distribution" not in fields:
         fields["distribution"] = a.distribution
-    profile_from_dict(fields, "inject")  # validate here, before it goes out
-    toml = ", ".join(f"{k} = {str(v).lower() if isinstance(v, bool) else repr(v)}"
-                     for k, v in fields.items())
-    toml_text = "\n".join(line.strip() for line in toml.split(", ")) if fields else ""
-    upd = ImpairmentUpdate(time.time_ns(), 0, sender.strip(), receiver.strip(), a.keys,
-                           a.profile or "", toml_text.replace("'", '"'))
     if not fields and not a.profile:
         raise ConfigError("inject: give --profile NAME or at least one of --delay --jitter --loss "
                           "--duplicate --down")
+    profile_from_dict(fields, "inject")  # validate here, before it goes out
+    toml_text = "\n".join(f"{k} = {json.dumps(v)}" for k, v in fields.items())  # JSON scalars are TOML
+    upd = ImpairmentUpdate(time.time_ns(), 0, sender.strip(), receiver.strip(), a.keys,
+                           a.profile or "", toml_text)
     publish_once(zenoh_args_from(a), [(keys.impair(a.run), upd)], sender="inject")
     print(f"sent to {keys.impair(a.run)}: {sender}->{receiver} {a.keys} "
-          f"{a.profile or toml_text.replace(chr(10), ', ')}")
+          f"{a.profile or toml_text.replace(chr(10), ', ')}")  # noqa: ISC003
     return 0
 
 

@@ -82,8 +82,12 @@ def _pinger_process(endpoint: str, count: int, period_ns: int, linger_s: float) 
 
 
 def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_000_000,
-                   seed: int = 7) -> tuple[Sink, LinkTable]:
-    """Pinger in a spawned process -> sink here, through the Zenoh driver."""
+                   seed: int = 7, during: Any = None) -> tuple[Sink, LinkTable]:
+    """Pinger in a spawned process -> sink here, through the Zenoh driver.
+
+    ``during(endpoint)``, if given, runs in a thread once sending starts
+    (e.g. a live ``testbed inject`` against the sink's endpoint).
+    """
     from testbed.launch import free_port
     from testbed.transport.zenoh import ZenohArgs, ZenohRunner, open_session
 
@@ -99,7 +103,12 @@ def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_0
         proc.start()
         # outages count from the first send: the child waits 0.3 s after connecting
         links.epoch_ns = time.time_ns() + 300_000_000
+        side = threading.Thread(target=during, args=(endpoint,)) if during else None
+        if side:
+            side.start()
         proc.join(60 + count * period_ns * 1e-9)
+        if side:
+            side.join(30)
         wait_s = profile.delay_s + 6 * profile.jitter_s + 0.5
         time.sleep(wait_s)
         runner.request_stop()

@@ -203,6 +203,9 @@ class Scenario:
             if abs(ratio - round(ratio)) > 1e-9:
                 raise ConfigError(f"plant.{name}: expected a divisor of plant.rate_hz "
                                   f"({self.plant.rate_hz} Hz)")
+        if (self.controller.command == "holonomic") != (self.robot_agent.mode == "onboard"):
+            raise ConfigError("robot_agent.mode: expected \"onboard\" exactly when "
+                              "controller.command = \"holonomic\" (the robot-level law runs on board)")
         for i, ev in enumerate(self.events):
             if ev.action == "impair" and ev.profile not in ("ideal", *self.links.profiles):
                 raise ConfigError(f"events[{i}].profile: unknown profile {ev.profile!r}")

@@ -59,9 +59,13 @@ def test_recording_has_every_node_and_the_run_metadata(trial):
         assert topics.get(k, 0) > 10, k
     assert ("trial", "start") in events
     assert any(kind == "process" and "controller up" in d for kind, d in events)
-    # plant truth at 60 Hz for the whole trial: nothing lost on loopback
-    dur = trial.wall_s
-    assert topics[keys.truth(run)] > 0.8 * 60 * (dur - 10)
+    # every message published was recorded: count per key == the publisher's own counter
+    seqs = {}
+    for rec, msg in read_messages(io.BytesIO(data)):
+        if rec.topic.startswith(f"tb/{run}/") and not rec.topic.endswith("/events"):
+            seqs.setdefault(rec.topic, []).append(msg.seq)
+    for topic, s in seqs.items():
+        assert sorted(s) == list(range(max(s) + 1)), topic
 
 
 def test_watchdog_stops_a_robot_when_commands_stop(tmp_path):
