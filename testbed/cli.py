@@ -171,6 +171,25 @@ def cmd_recover(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_resim(a: argparse.Namespace) -> int:
+    from testbed.resim import resim
+
+    rep = resim(Path(a.log).read_bytes(), a.node, a.set)
+    print(f"resim {a.node}: {rep.inputs} inputs replayed, {rep.outputs} outputs"
+          + (f", {rep.skipped_corrupted} corrupted copies skipped" if rep.skipped_corrupted else ""))
+    for key, kd in rep.keys.items():
+        if kd.identical == kd.compared and not kd.missing:
+            print(f"  {key}: {kd.compared} messages, identical")
+            continue
+        worst = sorted(kd.max_abs.items(), key=lambda kv: -kv[1])[:5]
+        print(f"  {key}: {kd.compared - kd.identical}/{kd.compared} differ from t = "
+              f"{kd.first_diff_s:.3f} s; largest |diff|: "
+              + ", ".join(f"{k} {v:.4g}" for k, v in worst)
+              + (f"; {kd.missing} unmatched" if kd.missing else ""))
+    print("identical" if rep.identical else "outputs differ")
+    return 0
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -257,6 +276,10 @@ def build_parser() -> argparse.ArgumentParser:
     rc = sub.add_parser("recover", help="salvage a truncated MCAP into a valid indexed file")
     rc.add_argument("broken")
     rc.add_argument("fixed")
+    rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
+    rs.add_argument("log")
+    rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
+    rs.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ij = sub.add_parser("inject", help="change a link's impairment on a live run")
     ij.add_argument("--run", required=True, help="run id, e.g. paper-t0")
     ij.add_argument("--link", required=True, help="SENDER->RECEIVER, globs allowed")
@@ -284,7 +307,7 @@ def main(argv: list[str] | None = None) -> int:
         return _guard(lambda: cmd_node(a, rest))
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
-               "recover": cmd_recover, "inject": cmd_inject}[a.cmd]
+               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim}[a.cmd]
     return _guard(lambda: handler(a))
 
 

@@ -252,11 +252,13 @@ class Link:
             if p.fifo:
                 at = max(at, self._last_deliver_ns)
             self._last_deliver_ns = max(self._last_deliver_ns, at)
-            data = self._corrupt(payload) if (p.corrupt and self.rng.random() < p.corrupt) else payload
+            corrupt = bool(p.corrupt and self.rng.random() < p.corrupt)
+            data = self._corrupt(payload) if corrupt else payload
             out.append((at, data))
             c.delivered += 1
             c.delay_sum_s += (at - now_ns) * 1e-9
-            self._decide(key, "duplicated" if i else "delivered", at - now_ns, now_ns)
+            action = "corrupted" if corrupt else ("duplicated" if i else "delivered")
+            self._decide(key, action, at - now_ns, now_ns)
         if copies == 2:
             c.duplicated += 1
         return out

@@ -7,6 +7,7 @@ Both end a trial when the controller reports the end of the path or at
 from __future__ import annotations
 
 import io
+import json
 import os
 import signal
 import socket
@@ -96,7 +97,9 @@ def run_sim_trial(sc: Scenario, box_pose: tuple[float, float, float], out: Path 
     t_wall = time.perf_counter()
     prefix = keys.run_prefix(sc.run.run_id)
     buf = io.BytesIO()
-    mlog = McapLog(buf, run_metadata(sc.text, sc.run.seed, overrides or [], "sim"))
+    md = run_metadata(sc.text, sc.run.seed, overrides or [], "sim")
+    md.update(run_id=sc.run.run_id, box_pose=json.dumps(list(box_pose)))  # what resim rebuilds from
+    mlog = McapLog(buf, md)
     monitor = Monitor()
     sink = _MonitoredSink(mlog, prefix, monitor)
     sink.record_decisions = record_decisions

@@ -52,25 +52,28 @@ class McapLog:
             self._schemas[name] = sid
         return sid
 
-    def _channel_id(self, topic: str, schema: str) -> int:
+    def _channel_id(self, topic: str, schema: str, publisher: str = "") -> int:
         cid = self._channels.get(topic)
         if cid is None:
             cid = self.writer.register_channel(topic=topic, message_encoding="msgpack",
-                                               schema_id=self._schema_id(schema))
+                                               schema_id=self._schema_id(schema),
+                                               metadata={"publisher": publisher} if publisher else {})
             self._channels[topic] = cid
         return cid
 
     def write(self, topic: str, payload: bytes, schema: str, log_time_ns: int,
-              publish_time_ns: int, sequence: int) -> None:
-        cid = self._channel_id(topic, schema)
+              publish_time_ns: int, sequence: int, publisher: str = "") -> None:
+        cid = self._channel_id(topic, schema, publisher)
         self.writer.add_message(channel_id=cid, log_time=log_time_ns, data=payload,
                                 publish_time=publish_time_ns, sequence=sequence & 0xFFFFFFFF)
         self.count += 1
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
-    def write_msg(self, topic: str, msg: Any, log_time_ns: int, payload: bytes | None = None) -> None:
+    def write_msg(self, topic: str, msg: Any, log_time_ns: int, payload: bytes | None = None,
+                  publisher: str = "") -> None:
         self.write(topic, payload if payload is not None else encode(msg), schema_name(msg),
-                   log_time_ns, int(getattr(msg, "stamp_ns", log_time_ns)), int(getattr(msg, "seq", 0)))
+                   log_time_ns, int(getattr(msg, "stamp_ns", log_time_ns)),
+                   int(getattr(msg, "seq", 0)), publisher)
 
     def next_seq(self, topic: str) -> int:
         n = self._seq.get(topic, 0)
@@ -97,20 +100,23 @@ class McapSink:
         self.record_decisions = record_decisions
 
     def on_publish(self, key: str, payload: bytes, msg: Any, sender: str, now_ns: int) -> None:
-        self.log.write_msg(key, msg, now_ns, payload)
+        self.log.write_msg(key, msg, now_ns, payload, publisher=sender)
 
-    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None:
+    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int,
+                    msg_seq: int = -1, order: int = -1) -> None:
         if not self.record_decisions:
             return
         topic = f"{self.prefix}/link/{link}"
         self.log.write_msg(topic, LinkDecision(now_ns, self.log.next_seq(topic), link, key,
-                                               action, delay_s), now_ns)
+                                               msg_seq, action, delay_s, order), now_ns,
+                           publisher="driver")
 
 
 @dataclass(frozen=True, slots=True)
 class Record:
     topic: str
     schema: str
+    publisher: str
     log_time_ns: int
     publish_time_ns: int
     sequence: int
@@ -124,7 +130,8 @@ def read_records(stream: IO[bytes], topics: list[str] | None = None) -> Iterator
     """All messages in log-time order (the file's index when it has one)."""
     reader = make_reader(stream)
     for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
-        yield Record(channel.topic, schema.name if schema else "", message.log_time,
+        yield Record(channel.topic, schema.name if schema else "",
+                     channel.metadata.get("publisher", ""), message.log_time,
                      message.publish_time, message.sequence, message.data)
 
 

@@ -178,14 +178,21 @@ class LinkStats:
 
 @dataclass(frozen=True, slots=True)
 class LinkDecision:
-    """One impairment decision: ``action`` is delivered/dropped_*/duplicated."""
+    """One impairment decision on a message (``msg_seq``) offered to ``link``.
+
+    ``action``: delivered, duplicated (the extra copy), corrupted (a copy with
+    a flipped bit), dropped_loss, dropped_outage, dropped_queue. ``order`` is
+    the simulation driver's delivery order (ties at equal times), -1 if none.
+    """
 
     stamp_ns: int
     seq: int
     link: str
     key: str
+    msg_seq: int
     action: str
     delay_s: float
+    order: int
 
 
 @dataclass(frozen=True, slots=True)

@@ -59,10 +59,12 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
 
     import zenoh
 
-    q: queue.SimpleQueue[tuple[int, str, bytes | None, bool]] = queue.SimpleQueue()
+    q: queue.SimpleQueue[tuple[int, str, bytes | None, Any]] = queue.SimpleQueue()
 
     def on_sample(sample: Any) -> None:
-        q.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes(), False))
+        att = sample.attachment
+        sender = att.to_bytes().decode("utf-8", "replace") if att is not None else ""
+        q.put((time.time_ns(), str(sample.key_expr), sample.payload.to_bytes(), sender))
 
     def on_alive(sample: Any) -> None:
         q.put((time.time_ns(), str(sample.key_expr), None, sample.kind == zenoh.SampleKind.PUT))
@@ -78,17 +80,18 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
         try:
             while not stop.is_set():
                 try:
-                    t_ns, key, payload, up = q.get(timeout=0.05)
+                    t_ns, key, payload, extra = q.get(timeout=0.05)
                 except queue.Empty:
                     t_ns = 0
                 if t_ns:
                     if payload is None:
                         node = key.rsplit("/", 1)[-1]
-                        mlog.event(prefix, "process", f"{node} {'up' if up else 'lost'}", t_ns)
+                        mlog.event(prefix, "process", f"{node} {'up' if extra else 'lost'}", t_ns)
                     else:
                         try:
                             msg = decode(payload)
-                            mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq)
+                            mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq,
+                                       extra)
                         except DecodeError as exc:
                             malformed += 1
                             if malformed <= 10:
@@ -103,13 +106,14 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
             sub.undeclare()
             while True:  # what already arrived is kept
                 try:
-                    t_ns, key, payload, up = q.get_nowait()
+                    t_ns, key, payload, extra = q.get_nowait()
                 except queue.Empty:
                     break
                 if payload is not None:
                     try:
                         msg = decode(payload)
-                        mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq)
+                        mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq,
+                                   extra)
                     except DecodeError:
                         pass
             mlog.close()

@@ -28,7 +28,8 @@ class Sink(Protocol):
 
     def on_publish(self, key: str, payload: bytes, msg: Any, sender: str, now_ns: int) -> None: ...
 
-    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None: ...
+    def on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int,
+                    msg_seq: int, order: int) -> None: ...
 
 
 class SimDriver:
@@ -44,9 +45,11 @@ class SimDriver:
         self.links = links
         self.sink = sink
         if sink is not None:
-            links.hook = sink.on_decision
+            links.hook = self._on_decision
             for lk in links.links.values():
-                lk.hook = sink.on_decision
+                lk.hook = self._on_decision
+        self._cur_seq = -1
+        self._next_order = 0
         self.now_ns = start_ns
         self._heap: list[tuple[int, int, int, Any]] = []
         self._counter = 0
@@ -58,8 +61,17 @@ class SimDriver:
 
     # -- scheduling ------------------------------------------------------
     def _push(self, t_ns: int, kind: int, item: Any) -> None:
+        # at equal times: deliveries, then timers, then scheduled calls; then insertion order
         self._counter += 1
-        heapq.heappush(self._heap, (t_ns, self._counter, kind, item))
+        heapq.heappush(self._heap, (t_ns, kind, self._counter, item))
+
+    def _on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None:
+        order = -1
+        if action in ("delivered", "duplicated", "corrupted"):
+            self._next_order += 1  # the counter its delivery event is about to get
+            order = self._next_order
+        assert self.sink is not None
+        self.sink.on_decision(link, key, action, delay_s, now_ns, self._cur_seq, order)
 
     def call_at(self, t_ns: int, fn: Callable[[int], list[Out] | None], sender: str = "driver") -> None:
         """Schedule ``fn(now_ns)`` (e.g. a scenario event); its outputs are published."""
@@ -87,12 +99,16 @@ class SimDriver:
             payload = encode(msg)
             if self.sink is not None:
                 self.sink.on_publish(key, payload, msg, sender, self.now_ns)
+            self._cur_seq = int(getattr(msg, "seq", -1))
             for node in self._receivers(key):
                 if node.name in self.dead:
                     continue
                 link = self.links.link(sender, node.name, key)
+                self._next_order = self._counter
                 for at_ns, data in link.submit(self.now_ns, key, payload):
-                    self._push(at_ns, _DELIVER, (node, key, data))
+                    # >= 1 ns in flight: a delivery never ties with the instant that caused it,
+                    # so "deliveries before timers at equal times" is a total, replayable order
+                    self._push(max(at_ns, self.now_ns + 1), _DELIVER, (node, key, data))
 
     def publish(self, sender: str, outs: list[Out]) -> None:
         """Inject messages from outside the nodes (tests, scripted events)."""
@@ -113,7 +129,7 @@ class SimDriver:
         """Process one event; False when nothing is left."""
         if not self._heap:
             return False
-        t_ns, _, kind, item = heapq.heappop(self._heap)
+        t_ns, kind, _, item = heapq.heappop(self._heap)
         self.now_ns = t_ns
         self.events_processed += 1
         if kind == _DELIVER:
