@@ -190,6 +190,31 @@ def cmd_resim(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_replay(a: argparse.Namespace) -> int:
+    import threading
+
+    from testbed.replay import Player, ReplayOptions, load, select
+    from testbed.transport.zenoh import open_session, zenoh_args_from
+
+    o = ReplayOptions(a.rate, a.loop, a.start, a.end, a.topics, a.exclude, a.remap, a.replace)
+    recs = select(load(a.log), o)
+    if not recs:
+        print("replay: nothing selected", file=sys.stderr)
+        return 1
+    with open_session(zenoh_args_from(a)) as session:
+        player = Player(session, recs, o)
+        if sys.stdin.isatty():
+            threading.Thread(target=player.keyboard, daemon=True).start()
+            print("keys: p = pause/resume, s SECONDS = seek, r RATE = rate, q = quit")
+        import signal
+
+        signal.signal(signal.SIGINT, lambda *_: player.stop.set())
+        signal.signal(signal.SIGTERM, lambda *_: player.stop.set())
+        n = player.play()
+    print(f"replayed {n} messages")
+    return 0
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -276,6 +301,18 @@ def build_parser() -> argparse.ArgumentParser:
     rc = sub.add_parser("recover", help="salvage a truncated MCAP into a valid indexed file")
     rc.add_argument("broken")
     rc.add_argument("fixed")
+    rp = sub.add_parser("replay", help="republish a log onto Zenoh with its recorded timing")
+    rp.add_argument("log")
+    rp.add_argument("--rate", type=float, default=1.0)
+    rp.add_argument("--loop", action="store_true")
+    rp.add_argument("--start", type=float, default=0.0, help="offset into the log [s]")
+    rp.add_argument("--end", type=float, default=None, help="stop at this offset [s]")
+    rp.add_argument("--topics", nargs="*", default=[], help="key expressions to keep")
+    rp.add_argument("--exclude", nargs="*", default=[], help="key expressions to drop")
+    rp.add_argument("--remap", action="append", default=[], metavar="OLD=NEW")
+    rp.add_argument("--replace", nargs="*", default=[], metavar="NODE",
+                    help="replay only these nodes' recorded outputs (live nodes do the rest)")
+    add_zenoh_args(rp)
     rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
     rs.add_argument("log")
     rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
@@ -307,7 +344,7 @@ def main(argv: list[str] | None = None) -> int:
         return _guard(lambda: cmd_node(a, rest))
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
-               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim}[a.cmd]
+               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay}[a.cmd]
     return _guard(lambda: handler(a))
 
 

@@ -1,0 +1,87 @@
+"""Replay over real Zenoh: timing, filters, remap, replacement, live control."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from testbed.launch import free_port, run_sim_trial
+from testbed.replay import Player, ReplayOptions, load, select
+from testbed.scenario import for_trial, load_scenario
+from testbed.transport.zenoh import Subscriber, ZenohArgs, open_session
+
+
+@pytest.fixture(scope="module")
+def log_path(tmp_path_factory):
+    sc, pose = for_trial(load_scenario("deploy/scenarios/paper.toml", ["run.duration_s=6.0"]), 0)
+    out = tmp_path_factory.mktemp("replay") / "t.mcap"
+    run_sim_trial(sc, pose, out)
+    return str(out)
+
+
+def play(log_path, o, control=None):
+    ep = f"tcp/127.0.0.1:{free_port()}"
+    recs = select(load(log_path), o)
+    with open_session(ZenohArgs(mode="peer", listen=(ep,))) as rx, \
+            open_session(ZenohArgs(mode="peer", connect=(ep,))) as tx:
+        sub = Subscriber(rx, "tb/**")
+        time.sleep(0.5)
+        player = Player(tx, recs, o)
+        th = None
+        if control:
+            th = threading.Thread(target=control, args=(rx,))
+            th.start()
+        t0 = time.time_ns()
+        player.play()
+        time.sleep(0.3)
+        if th:
+            th.join()
+        got = [x for x in sub.drain() if not x[1].startswith("tb/replay/")]
+        sub.close()
+    return recs, got, t0
+
+
+def test_rate_1_and_10_timing(log_path):
+    for rate, tol_ms in ((1.0, 5.0), (10.0, 5.0)):
+        o = ReplayOptions(rate=rate, topics=["tb/*/plant/truth", "tb/*/controller/status"])
+        recs, got, t0 = play(log_path, o)
+        assert len(got) == len(recs)
+        t_log0 = recs[0].log_time_ns
+        err = [((tr - t0) - (r.log_time_ns - t_log0) / rate) * 1e-6 for (tr, *_), r in zip(got, recs)]
+        err = np.array(err) - np.median(err)  # start-up offset removed
+        assert np.median(np.abs(err)) < tol_ms, (rate, np.median(np.abs(err)))
+
+
+def test_filters_remap_and_replace(log_path):
+    o = ReplayOptions(rate=20.0, start_s=2.0, end_s=4.0, exclude=["tb/*/link/**"],
+                      remap=["tb/paper-t0=tb/live"], replace=["tracker", "robot_1", "robot_2"])
+    recs, got, _ = play(log_path, o)
+    topics = {k for _, k, _, _ in got}
+    assert topics and all(k.startswith("tb/live/") for k in topics)
+    assert not any("controller/status" in k or "/cmd" in k for k in topics)  # controller replaced live
+    assert any("/tracker/box" in k for k in topics)
+    assert {s for *_, s in got} <= {"tracker", "robot_1", "robot_2"}  # original senders kept
+    span = (recs[-1].log_time_ns - recs[0].log_time_ns) * 1e-9
+    assert 1.9 < span <= 2.0
+
+
+def test_pause_resume_seek_through_the_queryable(log_path):
+    replies = []
+
+    def control(session):
+        time.sleep(0.5)
+        for sel in ("tb/replay/control?cmd=pause", "tb/replay/control?cmd=status",
+                    "tb/replay/control?cmd=seek;t=5.5", "tb/replay/control?cmd=resume"):
+            for rep in session.get(sel, timeout=2.0):
+                replies.append(rep.ok.payload.to_string() if rep.ok else rep.err.payload.to_string())
+            time.sleep(0.6 if "status" in sel else 0.05)
+
+    o = ReplayOptions(rate=1.0, topics=["tb/*/plant/truth"])
+    recs, got, t0 = play(log_path, o, control)
+    assert replies[0].startswith("paused=True")
+    assert replies[2].startswith("paused=True t=5.500")
+    times = [tr for tr, *_ in got]
+    gaps = np.diff(times) * 1e-9
+    assert gaps.max() > 0.5  # the pause
+    assert len(got) < 0.8 * len(recs)  # the seek skipped most of the log
