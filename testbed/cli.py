@@ -147,19 +147,30 @@ def cmd_analyze(a: argparse.Namespace) -> int:
     from testbed.mcaplog import read_metadata
     from testbed.scenario import parse_scenario
 
-    rows = []
+    rows, loaded, scen = [], [], None
     for path in a.logs:
         data = Path(path).read_bytes()
         md = read_metadata(io.BytesIO(data))
         overrides = [o for o in md.get("overrides", "").split("\n") if o]
         sc = parse_scenario(md.get("scenario", ""), overrides)
-        rows.append((Path(path).name, metrics(series_from_truth(truths_from_log(io.BytesIO(data)), sc), sc)))
+        scen = scen or sc
+        name = Path(path).stem
+        rows.append((name, metrics(series_from_truth(truths_from_log(io.BytesIO(data)), sc), sc)))
+        if a.plots:
+            from testbed.plots import load_log
+
+            loaded.append(load_log(name, data, sc))
     table = Table(title="the paper's metrics (truth-based)")
     for h in TABLE_HEADER:
         table.add_column(h)
     for row in metrics_table(rows):
         table.add_row(*row)
     Console().print(table)
+    if a.plots and scen is not None:
+        from testbed.plots import write_all
+
+        for p in write_all(loaded, scen, Path(a.plots)):
+            print(f"wrote {p}")
     return 0
 
 
@@ -298,6 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("log")
     an = sub.add_parser("analyze", help="the paper's metrics of one or more logs")
     an.add_argument("logs", nargs="+")
+    an.add_argument("--plots", default=None, metavar="DIR", help="write the figures (PNG) here")
     rc = sub.add_parser("recover", help="salvage a truncated MCAP into a valid indexed file")
     rc.add_argument("broken")
     rc.add_argument("fixed")

@@ -1,0 +1,68 @@
+"""Each figure is produced and plots the numbers it should (read back from the lines)."""
+
+import io
+
+import numpy as np
+import pytest
+
+from testbed.analysis import series_from_truth, truths_from_log
+from testbed.launch import run_sim_trial
+from testbed.plots import fig_commands, fig_network, fig_paths, fig_time, load_log, write_all
+from testbed.scenario import for_trial, load_scenario
+
+OV = ["run.duration_s=15.0"]
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory):
+    sc, pose = for_trial(load_scenario("deploy/scenarios/paper.toml", OV), 1)
+    out = tmp_path_factory.mktemp("plots") / "t.mcap"
+    run_sim_trial(sc, pose, out, OV)
+    data = out.read_bytes()
+    return sc, data, load_log("t", data, sc)
+
+
+def test_fig5_and_fig6_plot_the_truth_series(logged):
+    sc, data, lg = logged
+    s = series_from_truth(truths_from_log(io.BytesIO(data)), sc)
+    ax = fig_paths([lg], sc).axes[0]
+    desired, box = ax.lines[0], ax.lines[1]
+    assert np.allclose(desired.get_ydata(), 0.0) and desired.get_xdata()[-1] == pytest.approx(12.0)
+    assert np.array_equal(box.get_xdata(), s.box[:, 0])
+    axes = fig_time([lg], sc).axes
+    assert np.array_equal(axes[0].lines[0].get_ydata(), s.e_ct_m)
+    assert np.array_equal(axes[1].lines[0].get_ydata(), s.d_m)
+    assert np.array_equal(axes[2].lines[0].get_ydata(), s.y_c_m)
+
+
+def test_fig7_plots_the_recorded_commands(logged):
+    sc, data, lg = logged
+    from testbed.mcaplog import read_messages
+    from testbed.messages import VelocityCommand
+
+    v1 = [m.v_mps for _, m in read_messages(io.BytesIO(data))
+          if isinstance(m, VelocityCommand) and m.robot_id == 1]
+    lines = fig_commands(lg).axes[0].lines
+    assert len(lines) == 2
+    assert np.array_equal(lines[0].get_ydata(), v1)
+
+
+def test_network_figure_shows_the_configured_loss(logged):
+    sc, data, lg = logged
+    fig = fig_network(lg)
+    bars = {t.get_text(): b.get_width() for t, b in zip(fig.axes[1].get_yticklabels(),
+                                                         fig.axes[1].patches)}
+    radio = [v for k, v in bars.items() if k.startswith("controller->robot")]
+    ideal = [v for k, v in bars.items() if k.startswith("plant->")]
+    assert radio and all(0.0 <= v < 6.0 for v in radio)  # 2 % configured, few hundred samples
+    assert ideal and all(v == 0.0 for v in ideal)
+    delays = np.array(lg.delays["controller->robot_1"])
+    assert abs(np.mean(delays) - 0.04) < 0.005
+
+
+def test_write_all_writes_pngs(logged, tmp_path):
+    sc, _, lg = logged
+    paths = write_all([lg], sc, tmp_path)
+    assert len(paths) == 5
+    for p in paths:
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
