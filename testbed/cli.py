@@ -226,6 +226,30 @@ def cmd_replay(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_sweep(a: argparse.Namespace) -> int:
+    from rich.console import Console
+    from rich.table import Table
+
+    from testbed.sweep import load_spec, plot_summary, run_sweep, summarize
+
+    spec = load_spec(a.spec)
+    if a.workers is not None:
+        spec.workers = a.workers
+    out = Path(a.out or f"out/sweeps/{Path(a.spec).stem}")
+    rows = run_sweep(spec, out)
+    summary = summarize(spec, rows)
+    table = Table(title=f"{a.spec}: {len(rows)} runs -> {out}/results.csv")
+    cols = [*spec.keys, "runs", "converged_frac", "rms_ect_m_mean", "rms_ect_m_ci95", "d_rms_m_mean"]
+    for c in cols:
+        table.add_column(c)
+    for srow in summary:
+        table.add_row(*[f"{srow[c]:.3f}" if isinstance(srow[c], float) else str(srow[c]) for c in cols])
+    Console().print(table)
+    for p in plot_summary(spec, summary, out):
+        print(f"wrote {p}")
+    return 0
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -325,6 +349,10 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--replace", nargs="*", default=[], metavar="NODE",
                     help="replay only these nodes' recorded outputs (live nodes do the rest)")
     add_zenoh_args(rp)
+    sw = sub.add_parser("sweep", help="run a parameter grid or random sample (CSV, summary, plots)")
+    sw.add_argument("spec")
+    sw.add_argument("--out", default=None)
+    sw.add_argument("--workers", type=int, default=None)
     rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
     rs.add_argument("log")
     rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
@@ -356,7 +384,7 @@ def main(argv: list[str] | None = None) -> int:
         return _guard(lambda: cmd_node(a, rest))
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
-               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay}[a.cmd]
+               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay, "sweep": cmd_sweep}[a.cmd]
     return _guard(lambda: handler(a))
 
 

@@ -137,6 +137,16 @@ def build(cls: type[T], data: dict[str, Any], path: str = "") -> T:
         raise ConfigError(f"{path or cls.__name__}: {exc}") from None
 
 
+def _index(items: list[Any], part: str, where: str) -> int:
+    try:
+        idx = int(part)
+        items[idx]
+        return idx
+    except (ValueError, IndexError):
+        raise ConfigError(f"{where}: expected an index 0..{len(items) - 1} into the list "
+                          "(the list must be written out in the scenario file)") from None
+
+
 def parse_value(text: str) -> Any:
     """Parse a ``--set`` right-hand side as TOML (``2.0``, ``"raw"``, ``[1, 2]``).
 
@@ -160,17 +170,17 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         parts = key.strip().split(".")
         node: Any = out
         for i, part in enumerate(parts[:-1]):
+            where = ".".join(parts[: i + 1])
             if isinstance(node, list):
-                try:
-                    node = node[int(part)]
-                    continue
-                except (ValueError, IndexError):
-                    raise ConfigError(f"{'.'.join(parts[: i + 1])}: no such list index") from None
+                node = node[_index(node, part, where)]
+                continue
             nxt = node.setdefault(part, {})
             if not isinstance(nxt, (dict, list)):
-                raise ConfigError(f"{'.'.join(parts[: i + 1])}: is a value, not a table")
+                raise ConfigError(f"{where}: is a value, not a table")
             node = nxt
-        if isinstance(node, list):
-            raise ConfigError(f"{key}: cannot set a list element by index here")
-        node[parts[-1]] = parse_value(text.strip())
+        value = parse_value(text.strip())
+        if isinstance(node, list):  # e.g. controller.hybrid.kff.0=0.002
+            node[_index(node, parts[-1], key)] = value
+        else:
+            node[parts[-1]] = value
     return out
