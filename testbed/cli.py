@@ -250,6 +250,30 @@ def cmd_sweep(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_export(a: argparse.Namespace) -> int:
+    from testbed.foxglove_view import export
+
+    n = export(a.log, a.out)
+    print(f"converted {n} messages into {a.out} (open it in Foxglove: File > Open local file)")
+    return 0
+
+
+def cmd_view(a: argparse.Namespace) -> int:
+    import signal
+    import threading
+
+    from testbed.foxglove_view import serve
+    from testbed.transport.zenoh import open_session, zenoh_args_from
+
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with open_session(zenoh_args_from(a)) as session:
+        print(f"Foxglove: open ws://{a.host}:{a.port} (Open connection > Foxglove WebSocket)")
+        serve(session, a.run, a.port, stop, a.host)
+    return 0
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -353,6 +377,15 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("spec")
     sw.add_argument("--out", default=None)
     sw.add_argument("--workers", type=int, default=None)
+    ex = sub.add_parser("export", help="convert a log for Foxglove (SceneUpdate, tf, JSON status)")
+    ex.add_argument("format", choices=["foxglove"])
+    ex.add_argument("log")
+    ex.add_argument("out")
+    vw = sub.add_parser("view", help="serve a live run (or a replay) to Foxglove over WebSocket")
+    vw.add_argument("--run", required=True)
+    vw.add_argument("--port", type=int, default=8765)
+    vw.add_argument("--host", default="127.0.0.1")
+    add_zenoh_args(vw)
     rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
     rs.add_argument("log")
     rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
@@ -384,7 +417,8 @@ def main(argv: list[str] | None = None) -> int:
         return _guard(lambda: cmd_node(a, rest))
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
-               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay, "sweep": cmd_sweep}[a.cmd]
+               "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay, "sweep": cmd_sweep, "export": cmd_export,
+               "view": cmd_view}[a.cmd]
     return _guard(lambda: handler(a))
 
 

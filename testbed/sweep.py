@@ -246,6 +246,18 @@ def write_summary(spec: Spec, rows: list[dict[str, str]], path: Path) -> list[di
     return summary
 
 
+def _value(text: str) -> Any:
+    try:
+        return json.loads(text)
+    except (TypeError, json.JSONDecodeError):
+        return text
+
+
+def _sort_key(text: str) -> tuple[int, Any]:
+    v = _value(text)
+    return (0, v) if isinstance(v, (int, float)) else (1, str(v))
+
+
 def plot_summary(spec: Spec, summary: list[dict[str, Any]], out_dir: Path,
                  metric: str = "rms_ect_m") -> list[Path]:
     """Metric against one parameter with error bars; a heatmap for two."""
@@ -257,7 +269,7 @@ def plot_summary(spec: Spec, summary: list[dict[str, Any]], out_dir: Path,
     paths = []
     keys = spec.keys
     if len(keys) == 1:
-        x = [float(json.loads(s[keys[0]])) for s in summary]
+        x = [float(_value(s[keys[0]])) for s in summary]
         fig, axes = plt.subplots(1, 2, figsize=(10, 3.8))
         axes[0].errorbar(x, [s[f"{metric}_mean"] for s in summary],
                          yerr=[0 if math.isnan(s[f"{metric}_ci95"]) else s[f"{metric}_ci95"] for s in summary],
@@ -272,8 +284,8 @@ def plot_summary(spec: Spec, summary: list[dict[str, Any]], out_dir: Path,
         fig.savefig(p, dpi=110)
         paths.append(p)
     elif len(keys) >= 2:
-        xs = sorted({s[keys[0]] for s in summary}, key=lambda v: json.loads(v))
-        ys = sorted({s[keys[1]] for s in summary}, key=lambda v: json.loads(v))
+        xs = sorted({s[keys[0]] for s in summary}, key=_sort_key)
+        ys = sorted({s[keys[1]] for s in summary}, key=_sort_key)
         for what in (f"{metric}_mean", "converged_frac"):
             grid = np.full((len(ys), len(xs)), np.nan)
             for s in summary:
