@@ -4,11 +4,9 @@ from __future__ import annotations
 
 import time
 
-from testbed.impair import LinkProfile
+from testbed.impair import LinkProfile, LinkTable
 from testbed.launch import run_sim_trial
-from testbed.node import Node, Out, Timer
 from testbed.probe import Pinger, Sink, links_for
-from testbed.impair import LinkTable
 from testbed.scenario import for_trial, load_scenario
 from testbed.sim import SimDriver
 

@@ -15,8 +15,15 @@ import numpy as np
 
 from control.cluster import Cluster, cluster_force, robot_forces_from_plates
 from control.geometry import Array, to_frame
-from control.hybrid import (HybridOutput, HybridParams, HybridState, desired_cluster_force,
-                            hybrid_step, rigid_cluster_velocity, robot_velocities_world)
+from control.hybrid import (
+    HybridOutput,
+    HybridParams,
+    HybridState,
+    desired_cluster_force,
+    hybrid_step,
+    rigid_cluster_velocity,
+    robot_velocities_world,
+)
 from control.path import Path, PathOutput, PathParams, path_control
 from control.robot_level import RobotLevelParams, robot_level
 

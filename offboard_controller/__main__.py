@@ -1,6 +1,5 @@
-from testbed.nodeproc import main
-
 from offboard_controller.node import build
+from testbed.nodeproc import main
 
 if __name__ == "__main__":
     raise SystemExit(main("offboard_controller", build))

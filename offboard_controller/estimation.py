@@ -10,8 +10,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from control.estimator import (EkfState, init_state, predict_constant_velocity, predict_unicycle,
-                               update_tags)
+from control.estimator import (
+    EkfState,
+    init_state,
+    predict_constant_velocity,
+    predict_unicycle,
+    update_tags,
+)
 from testbed.messages import Odometry, TrackedPose
 from testbed.scenario import EstimatorConfig
 

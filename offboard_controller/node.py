@@ -17,8 +17,14 @@ from control.cluster import SingularConfigurationError, TwoRobotCluster
 from control.hybrid import HybridState
 from offboard_controller.estimation import BodyEstimator
 from testbed import keys
-from testbed.messages import (ControllerStatus, ForceReading, HolonomicCommand, Odometry,
-                              TrackedPose, VelocityCommand)
+from testbed.messages import (
+    ControllerStatus,
+    ForceReading,
+    HolonomicCommand,
+    Odometry,
+    TrackedPose,
+    VelocityCommand,
+)
 from testbed.node import Node, Out, Timer, period_ns
 from testbed.scenario import Scenario, build_path
 

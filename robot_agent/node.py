@@ -13,8 +13,14 @@ from typing import Any
 from control.robot_level import robot_level
 from testbed import keys
 from testbed.impair import stable_seed
-from testbed.messages import (ForceReading, HolonomicCommand, Odometry, PlateForce,
-                              VelocityCommand, WheelCommand)
+from testbed.messages import (
+    ForceReading,
+    HolonomicCommand,
+    Odometry,
+    PlateForce,
+    VelocityCommand,
+    WheelCommand,
+)
 from testbed.node import Node, Out, Timer, period_ns
 from testbed.scenario import Scenario
 

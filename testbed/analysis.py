@@ -16,8 +16,8 @@ from typing import IO, Any
 
 import numpy as np
 
-from control.cluster import SingularConfigurationError, TwoRobotCluster
 from control.architecture import robots_in_object_frame
+from control.cluster import SingularConfigurationError, TwoRobotCluster
 from testbed.mcaplog import read_messages
 from testbed.messages import TruthState
 from testbed.scenario import Scenario, build_path

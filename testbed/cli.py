@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import math
 import re
 import sys
 from pathlib import Path
@@ -143,7 +142,13 @@ def cmd_analyze(a: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from testbed.analysis import TABLE_HEADER, metrics, metrics_table, series_from_truth, truths_from_log
+    from testbed.analysis import (
+        TABLE_HEADER,
+        metrics,
+        metrics_table,
+        series_from_truth,
+        truths_from_log,
+    )
     from testbed.mcaplog import read_metadata
     from testbed.scenario import parse_scenario
 
@@ -329,7 +334,7 @@ def cmd_inject(a: argparse.Namespace) -> int:
                            a.profile or "", toml_text)
     publish_once(zenoh_args_from(a), [(keys.impair(a.run), upd)], sender="inject")
     print(f"sent to {keys.impair(a.run)}: {sender}->{receiver} {a.keys} "
-          f"{a.profile or toml_text.replace(chr(10), ', ')}")  # noqa: ISC003
+          f"{a.profile or toml_text.replace(chr(10), ', ')}")
     return 0
 
 

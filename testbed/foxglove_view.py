@@ -22,9 +22,20 @@ from typing import Any
 
 import foxglove
 from foxglove.channels import FrameTransformsChannel, SceneUpdateChannel
-from foxglove.messages import (Color, CubePrimitive, FrameTransform, FrameTransforms,
-                               LinePrimitive, Point3, Pose, Quaternion, SceneEntity, SceneUpdate,
-                               Timestamp, Vector3)
+from foxglove.messages import (
+    Color,
+    CubePrimitive,
+    FrameTransform,
+    FrameTransforms,
+    LinePrimitive,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    Timestamp,
+    Vector3,
+)
 
 from testbed.codec import DecodeError, decode, json_schema, to_dict
 from testbed.mcaplog import read_metadata, read_records

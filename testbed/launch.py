@@ -226,7 +226,7 @@ class ZenohSystem:
         self.session = self._router.__enter__()
         return self
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         try:
             stop_all([p for p in self.procs if p.name != "recorder"])
             stop_all([p for p in self.procs if p.name == "recorder"])

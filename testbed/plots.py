@@ -15,14 +15,13 @@ from typing import Any
 import matplotlib
 
 matplotlib.use("Agg")  # files only: no display needed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from testbed.analysis import Series, series_from_truth  # noqa: E402
-from testbed.mcaplog import read_messages  # noqa: E402
-from testbed.messages import (ControllerStatus, LinkDecision, LinkStats, TruthState,  # noqa: E402
-                              VelocityCommand)
-from testbed.scenario import Scenario, build_path  # noqa: E402
+from testbed.analysis import Series, series_from_truth
+from testbed.mcaplog import read_messages
+from testbed.messages import ControllerStatus, LinkDecision, LinkStats, TruthState, VelocityCommand
+from testbed.scenario import Scenario, build_path
 
 
 @dataclass

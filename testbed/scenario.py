@@ -16,8 +16,8 @@ from typing import Any, Literal
 
 import numpy as np
 
-from control.path import PathParams
 from control.hybrid import HybridParams
+from control.path import PathParams
 from control.robot_level import RobotLevelParams
 from testbed.config import ConfigError, apply_overrides, build
 from testbed.impair import LinksConfig

@@ -1,5 +1,4 @@
 from testbed.nodeproc import main
-
 from tracker_service.node import build
 
 if __name__ == "__main__":

@@ -294,7 +294,7 @@ class Router:
         self.session = zenoh.open(make_config(self.args))
         return self.session
 
-    def __exit__(self, *exc: Any) -> None:
+    def __exit__(self, *exc: object) -> None:
         if self.session is not None:
             self.session.close()
 

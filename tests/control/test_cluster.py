@@ -5,8 +5,14 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from control.cluster import (SingularConfigurationError, TwoRobotCluster, cluster_force,
-                             cluster_velocity, robot_force, robot_velocity)
+from control.cluster import (
+    SingularConfigurationError,
+    TwoRobotCluster,
+    cluster_force,
+    cluster_velocity,
+    robot_force,
+    robot_velocity,
+)
 from control.geometry import wrap_angle, wrap_angles
 
 K = TwoRobotCluster()

@@ -4,8 +4,15 @@ import numpy as np
 import pytest
 
 from control.cluster import TwoRobotCluster
-from control.hybrid import (HybridParams, HybridState, force_law, hybrid_step,
-                            rigid_cluster_velocity, robot_velocities_world, selection_matrices)
+from control.hybrid import (
+    HybridParams,
+    HybridState,
+    force_law,
+    hybrid_step,
+    rigid_cluster_velocity,
+    robot_velocities_world,
+    selection_matrices,
+)
 from control.robot_level import RobotLevelParams, robot_level
 
 K = TwoRobotCluster()

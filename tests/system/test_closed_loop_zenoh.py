@@ -11,7 +11,7 @@ from testbed.analysis import series_from_truth, truths_from_log
 from testbed.codec import decode, encode
 from testbed.launch import ZenohSystem, run_zenoh_trial
 from testbed.mcaplog import read_messages, read_metadata
-from testbed.messages import ControllerStatus, RunEvent, VelocityCommand, WheelCommand
+from testbed.messages import ControllerStatus, RunEvent, VelocityCommand
 from testbed.transport.zenoh import Subscriber
 
 SCENARIO = "deploy/scenarios/paper.toml"

@@ -1,7 +1,6 @@
 """Foxglove: the export carries native channels; the live server speaks the protocol."""
 
 import asyncio
-import io
 import json
 import struct
 import threading

@@ -28,7 +28,7 @@ def test_keyexpr_matching(pattern, key, ok):
 
 def test_readme_key_table_is_generated_from_the_module():
     text = open("README.md").read()
-    for key, msg, *_ in keys.KEY_TABLE:
+    for key, *_ in keys.KEY_TABLE:
         assert f"`{key}`" in text, key
 
 

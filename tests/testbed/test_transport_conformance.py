@@ -52,7 +52,7 @@ def test_ideal_link_delivers_everything_in_order(driver):
 @pytest.mark.parametrize("dist, std_factor", [("normal", 1.0), ("uniform", 1 / math.sqrt(3))])
 def test_delay_mean_and_jitter_within_5_percent(driver, dist, std_factor):
     p = LinkProfile(delay_s=0.05, jitter_s=0.01, distribution=dist, fifo=False)
-    rx, _ = run(driver, p)
+    rx, _ = run(driver, p, period_ns=2_000_000)  # 500 Hz: the loops stay far from saturation
     d = np.array([dl for _, dl in rx.got]) * 1e-9
     assert len(d) == 2000
     assert np.mean(d) == pytest.approx(0.05, rel=0.05)
