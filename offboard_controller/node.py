@@ -22,6 +22,7 @@ from testbed.messages import (
     ForceReading,
     HolonomicCommand,
     Odometry,
+    RunEvent,
     TrackedPose,
     VelocityCommand,
 )
@@ -49,6 +50,7 @@ class ControllerNode(Node):
         self.path_done = False
         self.ticks = 0
         self.last: Any = None
+        self.held: str | None = "starting"  # current hold reason, None while running
 
     def subscriptions(self) -> list[str]:
         subs = [keys.tracked(self.run, b) for b in self.bodies]
@@ -97,9 +99,21 @@ class ControllerNode(Node):
                 out.append((k, VelocityCommand(now_ns, self.next_seq(k), i, v, w)))
         return out
 
+    def _transition(self, now_ns: int, reason: str | None) -> list[Out]:
+        """A run event when holding starts or ends (its reason's kind changes)."""
+        kind = (lambda r: r.split(":")[0] if r else None)
+        if kind(reason) == kind(self.held):
+            self.held = reason
+            return []
+        self.held = reason
+        k = keys.events(self.run)
+        ev = RunEvent(now_ns, self.next_seq(k), "hold" if reason else "resume", reason or "")
+        return [(k, ev)]
+
     def _hold(self, now_ns: int, reason: str, ages: list[float]) -> list[Out]:
         n = len(self.sc.robot_ids)
-        out = self._commands(now_ns, [(0.0, 0.0)] * n, np.zeros(3 * n))
+        out = self._transition(now_ns, reason)
+        out += self._commands(now_ns, [(0.0, 0.0)] * n, np.zeros(3 * n))
         k = keys.status(self.run)
         finite = tuple(min(a, 1e9) for a in ages)
         out.append((k, ControllerStatus(now_ns, self.next_seq(k), 0.0, 0.0, 0.0, 0.0,
@@ -130,7 +144,8 @@ class ControllerNode(Node):
             return self._hold(now_ns, f"singular: {exc}", ages)
         self.last = out
         self.path_done = out.path.done
-        result = self._commands(now_ns, out.commands, out.r_dot_world)
+        result = self._transition(now_ns, None)
+        result += self._commands(now_ns, out.commands, out.r_dot_world)
         k = keys.status(self.run)
 
         def t6(a: Any) -> tuple[float, float, float, float, float, float]:

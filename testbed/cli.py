@@ -279,6 +279,15 @@ def cmd_view(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_up(a: argparse.Namespace) -> int:
+    from testbed.manifest import load_manifest, up_all, up_host
+
+    m = load_manifest(a.manifest)
+    if a.host:
+        return up_host(m, a.host, a.epoch_ns)
+    return up_all(m, a.manifest)
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -391,6 +400,10 @@ def build_parser() -> argparse.ArgumentParser:
     vw.add_argument("--port", type=int, default=8765)
     vw.add_argument("--host", default="127.0.0.1")
     add_zenoh_args(vw)
+    up = sub.add_parser("up", help="start a host (--host) or every host of a manifest")
+    up.add_argument("manifest")
+    up.add_argument("--host", default=None)
+    up.add_argument("--epoch-ns", type=int, default=None)
     rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
     rs.add_argument("log")
     rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
@@ -423,7 +436,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
                "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay, "sweep": cmd_sweep, "export": cmd_export,
-               "view": cmd_view}[a.cmd]
+               "view": cmd_view, "up": cmd_up}[a.cmd]
     return _guard(lambda: handler(a))
 
 

@@ -31,7 +31,7 @@ from testbed import keys
 from testbed.codec import DecodeError, decode, encode
 from testbed.config import ConfigError
 from testbed.impair import LinkTable, profile_from_dict
-from testbed.messages import ImpairmentUpdate, LinkStats
+from testbed.messages import ImpairmentUpdate, LinkStats, RunEvent
 from testbed.node import Node, Out
 
 log = logging.getLogger(__name__)
@@ -136,6 +136,8 @@ class ZenohRunner:
                 self._publishers[key] = pub
             pub.put(encode(msg), attachment=self._attachment)
             self.messages_out += 1
+            if isinstance(msg, RunEvent):  # also in the process log, with the wall clock
+                log.info("event %s: %s (t=%.3f)", msg.kind, msg.detail, time.time())
 
     def _declare(self) -> None:
         for pattern in self.node.subscriptions():

@@ -1,0 +1,163 @@
+"""Several machines from one file: which nodes run where, and where routers run.
+
+``testbed up MANIFEST --host NAME`` starts one host's router (if it has one)
+and nodes, connected to every router of the manifest; ``testbed up
+MANIFEST`` starts every host through the manifest's ``launcher`` template
+(``ssh ...`` for real machines, ``ip netns exec ...`` for tests), watches
+them and stops them all on SIGINT/SIGTERM.
+
+Clocks: latency figures across hosts use each message's ``stamp_ns`` (the
+sender's wall clock) against the receiver's wall clock, so the hosts must be
+NTP/PTP-synchronised; in the namespace tests all hosts share one kernel
+clock. The launcher passes one ``--epoch-ns`` to every host so scheduled
+outages line up.
+"""
+
+from __future__ import annotations
+
+import os
+import shlex
+import signal
+import subprocess
+import sys
+import threading
+import time
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from testbed.config import ConfigError, build
+
+
+@dataclass(frozen=True, slots=True)
+class HostConfig:
+    address: str
+    nodes: tuple[str, ...] = ()
+    router_port: int = 0  # > 0: a router listens on tcp/<address>:<port>
+
+
+@dataclass(frozen=True, slots=True)
+class Manifest:
+    scenario: str
+    hosts: dict[str, HostConfig]
+    trial: int = 0
+    set: tuple[str, ...] = ()
+    zenoh_config: str = ""
+    launcher: str = "ip netns exec {host} {cmd}"
+    out: str = "out/hosts"
+    lease_note: str = field(default="", repr=False)
+
+    def routers(self) -> list[str]:
+        return [f"tcp/{h.address}:{h.router_port}" for h in self.hosts.values() if h.router_port]
+
+    def __post_init__(self) -> None:
+        if not self.routers():
+            raise ConfigError("hosts: expected at least one host with router_port > 0")
+        seen: dict[str, str] = {}
+        for name, h in self.hosts.items():
+            for n in h.nodes:
+                if n in seen:
+                    raise ConfigError(f"hosts.{name}.nodes: {n} already runs on {seen[n]}")
+                seen[n] = name
+
+
+def load_manifest(path: str | Path) -> Manifest:
+    try:
+        data = tomllib.loads(Path(path).read_text())
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"manifest {path}: {exc}") from None
+    return build(Manifest, data)
+
+
+def _node_argv(m: Manifest, name: str, run_id: str, epoch_ns: int, out_dir: Path) -> list[str]:
+    from testbed.nodes import module_for
+
+    common = ["--mode", "client", *sum((["--connect", e] for e in m.routers()), [])]
+    if m.zenoh_config:
+        common += ["--config", m.zenoh_config]
+    sets = sum((["--set", s] for s in m.set), [])
+    if name == "recorder":
+        return [sys.executable, "-m", "testbed.recorder", "--run", run_id, "--out",
+                str(out_dir / f"{run_id}.mcap"), "--scenario", m.scenario, *sets, *common]
+    module, robot_id = module_for(name)
+    argv = [sys.executable, "-m", module, "--scenario", m.scenario, "--trial", str(m.trial),
+            "--epoch-ns", str(epoch_ns), "--log-level", "INFO", *sets, *common]
+    if robot_id is not None:
+        argv += ["--robot-id", str(robot_id)]
+    return argv
+
+
+def up_host(m: Manifest, host: str, epoch_ns: int | None = None,
+            stop: threading.Event | None = None) -> int:
+    """Run one host's router and nodes until SIGINT/SIGTERM; returns 0 or 1 if any died."""
+    from testbed.launch import Proc, spawn, stop_all
+    from testbed.scenario import for_trial, load_scenario
+
+    if host not in m.hosts:
+        raise ConfigError(f"--host {host!r}: expected one of {', '.join(m.hosts)}")
+    h = m.hosts[host]
+    sc, _ = for_trial(load_scenario(m.scenario, list(m.set)), m.trial)
+    out_dir = Path(m.out) / host
+    epoch = epoch_ns or time.time_ns()
+    stop = stop or threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    procs: list[Proc] = []
+    if h.router_port:
+        argv = [sys.executable, "-m", "testbed.cli", "router", "--listen",
+                f"tcp/{h.address}:{h.router_port}"]
+        if m.zenoh_config:
+            argv += ["--config", m.zenoh_config]
+        procs.append(spawn("router", argv, out_dir))
+        time.sleep(1.0)
+    for n in h.nodes:
+        procs.append(spawn(n, _node_argv(m, n, sc.run.run_id, epoch, out_dir), out_dir))
+    died: set[str] = set()
+    try:
+        while not stop.wait(0.2):
+            for p in procs:
+                if p.popen.poll() is not None and p.name not in died:
+                    died.add(p.name)
+                    print(f"{host}: {p.name} exited with {p.popen.returncode}; see {p.log_path}",
+                          file=sys.stderr, flush=True)
+    finally:
+        stop_all([p for p in procs if p.name not in ("recorder", "router")])
+        stop_all([p for p in procs if p.name == "recorder"])
+        stop_all([p for p in procs if p.name == "router"])
+    return 1 if died else 0
+
+
+def up_all(m: Manifest, manifest_path: str, stop: threading.Event | None = None) -> int:
+    """Start every host through the launcher template; stop them all together."""
+    stop = stop or threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    epoch = time.time_ns()
+    launched: list[tuple[str, subprocess.Popen[bytes]]] = []
+    hosts = sorted(m.hosts, key=lambda n: 0 if m.hosts[n].router_port else 1)  # routers first
+    for name in hosts:
+        cmd = shlex.join([sys.executable, "-m", "testbed.cli", "up", manifest_path, "--host", name,
+                          "--epoch-ns", str(epoch)])
+        line = m.launcher.format(host=name, address=m.hosts[name].address, cmd=cmd)
+        launched.append((name, subprocess.Popen(line, shell=True, start_new_session=True)))
+        if m.hosts[name].router_port:
+            time.sleep(1.5)
+    failed = False
+    try:
+        while not stop.wait(0.5):
+            for name, p in launched:
+                if p.poll() is not None:
+                    print(f"host {name} stopped with {p.returncode}", file=sys.stderr, flush=True)
+                    failed = True
+            if failed:
+                break
+    finally:
+        for _, p in reversed(launched):
+            if p.poll() is None:  # the whole group: the shell and the host it started
+                os.killpg(p.pid, signal.SIGTERM)
+        for _, p in launched:
+            try:
+                p.wait(20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    return 1 if failed else 0
