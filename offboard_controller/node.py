@@ -106,7 +106,7 @@ class ControllerNode(Node):
             self.held = reason
             return []
         self.held = reason
-        k = keys.events(self.run)
+        k = keys.events(self.run, self.name)
         ev = RunEvent(now_ns, self.next_seq(k), "hold" if reason else "resume", reason or "")
         return [(k, ev)]
 

@@ -58,8 +58,9 @@ def status(run: str) -> str:
     return f"{run_prefix(run)}/controller/status"
 
 
-def events(run: str) -> str:
-    return f"{run_prefix(run)}/events"
+def events(run: str, source: str) -> str:
+    """Run events from one source (a node, ``launcher``, ``driver``, ``recorder``)."""
+    return f"{run_prefix(run)}/events/{_check(source, 'event source')}"
 
 
 def impair(run: str) -> str:
@@ -89,7 +90,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/robot/<id>/cmd", "VelocityCommand or HolonomicCommand", "controller", "robot_<id>"),
     ("tb/<run>/tracker/<body>", "TrackedPose", "tracker", "controller"),
     ("tb/<run>/controller/status", "ControllerStatus", "controller", "launcher, recorder"),
-    ("tb/<run>/events", "RunEvent", "launcher, any node", "recorder"),
+    ("tb/<run>/events/<source>", "RunEvent", "launcher, driver, recorder, any node", "recorder"),
     ("tb/<run>/admin/impair", "ImpairmentUpdate", "testbed inject", "every node"),
     ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
     ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),

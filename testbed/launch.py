@@ -268,7 +268,7 @@ class ZenohSystem:
     def event(self, kind: str, detail: str, seq: int) -> None:
         from testbed.codec import encode
 
-        self.session.put(keys.events(self.run_id),
+        self.session.put(keys.events(self.run_id, "launcher"),
                          encode(RunEvent(time.time_ns(), seq, kind, detail)), attachment=b"launcher")
 
 

@@ -5,7 +5,7 @@ message type (``encoding = "jsonschema"``). ``log_time`` is the receive
 time, ``publish_time`` the message's ``stamp_ns``, ``sequence`` its ``seq``.
 Impairment decisions go to ``<run prefix>/link/<sender>-><receiver>``
 channels as :class:`~testbed.messages.LinkDecision`; run events to
-``<run prefix>/events``.
+``<run prefix>/events/<source>``.
 
 The writer streams to any binary file object (tests use BytesIO), chunks
 with zstd, and :meth:`McapLog.flush` closes the open chunk so a killed
@@ -80,8 +80,9 @@ class McapLog:
         self._seq[topic] = n + 1
         return n
 
-    def event(self, run_prefix: str, kind: str, detail: str, now_ns: int) -> None:
-        topic = f"{run_prefix}/events"
+    def event(self, run_prefix: str, kind: str, detail: str, now_ns: int,
+              source: str = "driver") -> None:
+        topic = f"{run_prefix}/events/{source}"
         self.write_msg(topic, RunEvent(now_ns, self.next_seq(topic), kind, detail), now_ns)
 
     def flush(self) -> None:

@@ -86,7 +86,8 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
                 if t_ns:
                     if payload is None:
                         node = key.rsplit("/", 1)[-1]
-                        mlog.event(prefix, "process", f"{node} {'up' if extra else 'lost'}", t_ns)
+                        mlog.event(prefix, "process", f"{node} {'up' if extra else 'lost'}", t_ns,
+                                   "recorder")
                     else:
                         try:
                             msg = decode(payload)
@@ -96,7 +97,7 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
                             malformed += 1
                             if malformed <= 10:
                                 log.warning("malformed sample on %s: %s", key, exc)
-                            mlog.event(prefix, "malformed", f"{key}: {exc}", t_ns)
+                            mlog.event(prefix, "malformed", f"{key}: {exc}", t_ns, "recorder")
                 if time.monotonic() >= next_flush:
                     mlog.flush()
                     next_flush += flush_s

@@ -62,7 +62,7 @@ def test_recording_has_every_node_and_the_run_metadata(trial):
     # every message published was recorded: count per key == the publisher's own counter
     seqs = {}
     for rec, msg in read_messages(io.BytesIO(data)):
-        if rec.topic.startswith(f"tb/{run}/") and not rec.topic.endswith("/events"):
+        if rec.topic.startswith(f"tb/{run}/") and "/events/" not in rec.topic:
             seqs.setdefault(rec.topic, []).append(msg.seq)
     for topic, s in seqs.items():
         assert sorted(s) == list(range(max(s) + 1)), topic
