@@ -12,6 +12,7 @@ from typing import Any
 
 from control.robot_level import robot_level
 from testbed import keys
+from testbed.config import replace_path
 from testbed.impair import stable_seed
 from testbed.messages import (
     ForceReading,
@@ -71,6 +72,16 @@ class RobotAgentNode(Node):
         self.omega_out = 0.0
         self.watchdog_trips = 0
         self.stopped_by_watchdog = True
+
+    def on_param(self, key: str, value: Any) -> bool:
+        """Live: ``robot_agent.sensor.noise_n``, ``.bias_n`` (this robot's spread kept), ..."""
+        parts = key.split(".")
+        if parts[:2] != ["robot_agent", "sensor"] or parts[2:] == ["rate_hz"]:
+            return False
+        old = self.sensor.cfg
+        self.sensor.cfg = replace_path(old, parts[2:], value, key)
+        self.sensor.bias_n += self.sensor.cfg.bias_n - old.bias_n
+        return True
 
     def subscriptions(self) -> list[str]:
         return [keys.plate(self.run, self.id), keys.plant_odom(self.run, self.id),

@@ -318,7 +318,22 @@ def cmd_inject(a: argparse.Namespace) -> int:
     from testbed.messages import ImpairmentUpdate
     from testbed.transport.zenoh import publish_once, zenoh_args_from
 
-    sender, sep, receiver = a.link.partition("->")
+    if a.param:
+        from testbed.config import parse_value
+        from testbed.messages import ParamUpdate
+
+        outs = []
+        for i, item in enumerate(a.param):
+            k, eq, v = item.partition("=")
+            if not eq:
+                raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. tracker.sigma_m=0.3")
+            parse_value(v)
+            outs.append((keys.admin_set(a.run), ParamUpdate(time.time_ns(), i, k.strip(), v.strip())))
+        publish_once(zenoh_args_from(a), outs, sender="inject")
+        print(f"sent to {keys.admin_set(a.run)}: " + ", ".join(a.param))
+        if not a.link:
+            return 0
+    sender, sep, receiver = (a.link or "").partition("->")
     if not sep:
         raise ConfigError(f"--link {a.link!r}: expected SENDER->RECEIVER, e.g. controller->robot_*")
     fields: dict[str, Any] = {}
@@ -410,7 +425,9 @@ def build_parser() -> argparse.ArgumentParser:
     rs.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     ij = sub.add_parser("inject", help="change a link's impairment on a live run")
     ij.add_argument("--run", required=True, help="run id, e.g. paper-t0")
-    ij.add_argument("--link", required=True, help="SENDER->RECEIVER, globs allowed")
+    ij.add_argument("--link", default=None, help="SENDER->RECEIVER, globs allowed")
+    ij.add_argument("--set", dest="param", action="append", default=[], metavar="KEY=VALUE",
+                    help="live sensor parameter, e.g. tracker.sigma_m=0.3, robot_agent.sensor.bias_n=5")
     ij.add_argument("--keys", default="**", help="key expression narrowing the link")
     ij.add_argument("--profile", default=None, help="a profile named in the scenario")
     ij.add_argument("--delay")

@@ -147,6 +147,22 @@ def _index(items: list[Any], part: str, where: str) -> int:
                           "(the list must be written out in the scenario file)") from None
 
 
+def replace_path(obj: T, parts: list[str], value: Any, key: str) -> T:
+    """A copy of frozen dataclass ``obj`` with the field at ``parts`` set (validated)."""
+    hints = typing.get_type_hints(type(obj))
+    name = parts[0]
+    if name not in hints:
+        raise ConfigError(f"{key}: unknown key")
+    if len(parts) == 1:
+        new = convert(hints[name], value, key)
+    else:
+        new = replace_path(getattr(obj, name), parts[1:], value, key)
+    try:
+        return dataclasses.replace(obj, **{name: new})  # type: ignore[type-var]
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(f"{key}: {exc}") from None
+
+
 def parse_value(text: str) -> Any:
     """Parse a ``--set`` right-hand side as TOML (``2.0``, ``"raw"``, ``[1, 2]``).
 

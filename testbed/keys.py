@@ -67,6 +67,10 @@ def impair(run: str) -> str:
     return f"{run_prefix(run)}/admin/impair"
 
 
+def admin_set(run: str) -> str:
+    return f"{run_prefix(run)}/admin/set"
+
+
 def link_stats(run: str, node: str) -> str:
     return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/links"
 
@@ -92,6 +96,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/controller/status", "ControllerStatus", "controller", "launcher, recorder"),
     ("tb/<run>/events/<source>", "RunEvent", "launcher, driver, recorder, any node", "recorder"),
     ("tb/<run>/admin/impair", "ImpairmentUpdate", "testbed inject", "every node"),
+    ("tb/<run>/admin/set", "ParamUpdate", "testbed inject --set", "every node"),
     ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
     ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),
 ]

@@ -74,7 +74,15 @@ class _MonitoredSink(McapSink):
 def _schedule_events(drv: SimDriver, sc: Scenario, mlog: McapLog, prefix: str) -> None:
     for ev in sc.events:
         t_ns = round(ev.at_s * 1e9)
-        if ev.action == "kill":
+        if ev.action == "set":
+            def set_param(now: int, e: Any = ev) -> list[Out]:
+                from testbed.config import parse_value
+
+                took = [n.name for n in drv.nodes.values() if n.on_param(e.key, parse_value(e.value))]
+                mlog.event(prefix, "set", f"{e.key} = {e.value} ({', '.join(took) or 'no node'})", now)
+                return []
+            drv.call_at(t_ns, set_param)
+        elif ev.action == "kill":
             def kill(now: int, name: str = ev.node) -> list[Out]:
                 drv.kill(name)
                 mlog.event(prefix, "process", f"{name} killed (scenario event)", now)

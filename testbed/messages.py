@@ -213,6 +213,20 @@ class ImpairmentUpdate:
 
 
 @dataclass(frozen=True, slots=True)
+class ParamUpdate:
+    """Admin -> nodes: set a live parameter, ``key`` dotted as in ``--set``.
+
+    ``value_toml`` is the TOML text of the value (``0.3``, ``"raw"``). Nodes
+    that own the key apply it (e.g. ``tracker.sigma_m``); the rest ignore it.
+    """
+
+    stamp_ns: int
+    seq: int
+    key: str
+    value_toml: str
+
+
+@dataclass(frozen=True, slots=True)
 class RunEvent:
     """Trial start/end, injections, process deaths: ``detail`` is free text."""
 
@@ -239,5 +253,6 @@ MESSAGE_TYPES: dict[str, tuple[type, int]] = {
     "tb.LinkDecision": (LinkDecision, 1),
     "tb.ImpairmentUpdate": (ImpairmentUpdate, 1),
     "tb.RunEvent": (RunEvent, 1),
+    "tb.ParamUpdate": (ParamUpdate, 1),
 }
 NESTED_TYPES: tuple[type, ...] = (BodyState,)

@@ -88,3 +88,7 @@ class Node:
 
     def on_stop(self, now_ns: int) -> list[Out]:
         return []
+
+    def on_param(self, key: str, value: Any) -> bool:
+        """A live parameter change (dotted scenario key); True if this node applied it."""
+        return False

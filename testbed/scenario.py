@@ -166,15 +166,17 @@ class TrialConfig:
 
 @dataclass(frozen=True, slots=True)
 class EventConfig:
-    """A scheduled scenario event: change a link, or kill a node."""
+    """A scheduled scenario event: change a link, kill a node, or set a live parameter."""
 
     at_s: float
-    action: Literal["impair", "kill"]
+    action: Literal["impair", "kill", "set"]
     sender: str = "*"
     receiver: str = "*"
     keys: str = "**"
     profile: str = ""
     node: str = ""
+    key: str = ""  # action = "set": dotted key, e.g. tracker.sigma_m
+    value: str = ""  # ... and its TOML value text, e.g. "0.3"
 
 
 @dataclass(frozen=True, slots=True)

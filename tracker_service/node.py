@@ -15,6 +15,7 @@ import math
 from typing import Any
 
 from testbed import keys
+from testbed.config import replace_path
 from testbed.impair import stable_seed
 from testbed.messages import BodyState, TrackedPose, TruthState
 from testbed.node import Node, Out, Timer, period_ns
@@ -40,6 +41,14 @@ class TrackerNode(Node):
 
     def subscriptions(self) -> list[str]:
         return [keys.truth(self.run)]
+
+    def on_param(self, key: str, value: Any) -> bool:
+        """Live: ``tracker.sigma_m``, ``.dropout``, ``.outlier_prob``, ``.outlier_m``."""
+        parts = key.split(".")
+        if parts[0] != "tracker" or parts[1:] == ["rate_hz"]:
+            return False
+        self.cfg = replace_path(self.cfg, parts[1:], value, key)
+        return True
 
     def timers(self) -> list[Timer]:
         return [Timer("sample", period_ns(self.cfg.rate_hz))]

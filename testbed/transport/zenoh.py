@@ -29,9 +29,9 @@ import zenoh
 
 from testbed import keys
 from testbed.codec import DecodeError, decode, encode
-from testbed.config import ConfigError
+from testbed.config import ConfigError, parse_value
 from testbed.impair import LinkTable, profile_from_dict
-from testbed.messages import ImpairmentUpdate, LinkStats, RunEvent
+from testbed.messages import ImpairmentUpdate, LinkStats, ParamUpdate, RunEvent
 from testbed.node import Node, Out
 
 log = logging.getLogger(__name__)
@@ -142,8 +142,8 @@ class ZenohRunner:
     def _declare(self) -> None:
         for pattern in self.node.subscriptions():
             self._declared.append(self.session.declare_subscriber(pattern, self._inbox.callback))
-        self._declared.append(
-            self.session.declare_subscriber(keys.impair(self.run_id), self._inbox.callback))
+        for admin in (keys.impair(self.run_id), keys.admin_set(self.run_id)):
+            self._declared.append(self.session.declare_subscriber(admin, self._inbox.callback))
         self._declared.append(
             self.session.liveliness().declare_token(keys.alive(self.run_id, self.node.name)))
         for peer in self.node.watched_peers():
@@ -175,6 +175,18 @@ class ZenohRunner:
                               profile, upd.profile_name)
         log.info("%s: impairment update applied to %d link(s)", self.node.name, n)
 
+    def _apply_param(self, payload: bytes) -> None:
+        try:
+            upd = decode(payload)
+            if not isinstance(upd, ParamUpdate):
+                raise DecodeError(f"expected ParamUpdate, got {type(upd).__name__}")
+            applied = self.node.on_param(upd.key, parse_value(upd.value_toml))
+        except (DecodeError, ConfigError) as exc:
+            self.node.note_decode_error(keys.admin_set(self.run_id), exc)
+            return
+        if applied:
+            log.info("%s: live parameter %s = %s", self.node.name, upd.key, upd.value_toml)
+
     def _stats(self, now_ns: int) -> list[Out]:
         out: list[Out] = []
         key = keys.link_stats(self.run_id, self.node.name)
@@ -190,6 +202,9 @@ class ZenohRunner:
     def _arrive(self, arrival_ns: int, key: str, payload: bytes, sender: str) -> None:
         if key == keys.impair(self.run_id):
             self._apply_update(payload)
+            return
+        if key == keys.admin_set(self.run_id):
+            self._apply_param(payload)
             return
         link = self.links.link(sender, self.node.name, key)
         for at_ns, data in link.submit(arrival_ns, key, payload):
