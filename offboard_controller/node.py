@@ -101,7 +101,9 @@ class ControllerNode(Node):
 
     def _transition(self, now_ns: int, reason: str | None) -> list[Out]:
         """A run event when holding starts or ends (its reason's kind changes)."""
-        kind = (lambda r: r.split(":")[0] if r else None)
+        def kind(r: str | None) -> str | None:
+            return r.split(":")[0] if r else None
+
         if kind(reason) == kind(self.held):
             self.held = reason
             return []

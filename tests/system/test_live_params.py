@@ -27,7 +27,7 @@ def test_scheduled_set_changes_tracker_noise_and_is_recorded(tmp_path):
     out = tmp_path / "t.mcap"
     run_sim_trial(sc, pose, out)
     truth, tracked, events = {}, [], []
-    for rec, m in read_messages(io.BytesIO(out.read_bytes())):
+    for _, m in read_messages(io.BytesIO(out.read_bytes())):
         if isinstance(m, TruthState):
             truth[m.stamp_ns] = next(b for b in m.bodies if b.name == "box")
         elif isinstance(m, TrackedPose) and m.body == "box":

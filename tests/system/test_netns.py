@@ -18,7 +18,7 @@ import pytest
 
 from testbed import keys
 from testbed.codec import decode
-from testbed.messages import ControllerStatus, TruthState
+from testbed.messages import ControllerStatus
 from testbed.transport.zenoh import Subscriber, ZenohArgs, open_session
 
 HOSTS = {"tb-ctl": "10.77.0.1", "tb-rob": "10.77.0.2", "tb-plt": "10.77.0.3"}
@@ -110,7 +110,7 @@ def test_three_hosts_converge_survive_a_cut_link_and_recover(hosts, tmp_path):
             t_end = time.monotonic() + 6.0
             while time.monotonic() < t_end:
                 time.sleep(0.05)
-                for t, _, p, _ in truth.drain():
+                for _, _, p, _ in truth.drain():
                     m = decode(p)
                     speeds = [abs(b.vx_mps) + abs(b.vy_mps) for b in m.bodies if b.name.startswith("robot")]
                     if stop_at is None and max(speeds) < 0.01 and m.stamp_ns > t_cut:
