@@ -78,16 +78,19 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
     tau_d = desired_cluster_force(pout.tau, cluster.dof)
     f = robot_forces_from_plates(np.asarray(plate_forces_n, dtype=float),
                                  np.zeros(cluster.n_robots))
-    tau_m = cluster_force(cluster, c, f)
-    ch, sh = math.cos(box_world[2]), math.sin(box_world[2])
-    v_obj = np.array([ch * box_vel_world[0] + sh * box_vel_world[1],
-                      -sh * box_vel_world[0] + ch * box_vel_world[1]])
-    cdot_rigid = rigid_cluster_velocity(cluster, r_obj, v_obj, box_vel_world[2])
+    jinv = cluster.jacobian_inverse(c)  # once per tick: eqs. (10) and (14) share it
+    tau_m = cluster_force(cluster, c, f, jinv)
+    cdot_rigid = np.zeros(cluster.dof)
+    if p.hybrid.object_motion_ff:
+        ch, sh = math.cos(box_world[2]), math.sin(box_world[2])
+        v_obj = np.array([ch * box_vel_world[0] + sh * box_vel_world[1],
+                          -sh * box_vel_world[0] + ch * box_vel_world[1]])
+        cdot_rigid = rigid_cluster_velocity(cluster, r_obj, v_obj, box_vel_world[2])
     state, hout = hybrid_step(p.hybrid, state, cluster.angular, c, c_d, tau_d, tau_m,
                               cdot_rigid, dt_s)
     if pout.done:
         hout = HybridOutput(hout.cdot_f, hout.cdot_p, np.zeros(cluster.dof))
-    rdot = robot_velocities_world(cluster, c, hout.cdot_cmd, box_world[2])
+    rdot = robot_velocities_world(cluster, c, hout.cdot_cmd, box_world[2], jinv)
     cmds = [robot_level(rdot[3 * i], rdot[3 * i + 1], robots_world[i][2], p.robot,
                         rdot[3 * i + 2]) for i in range(cluster.n_robots)]
     if pout.done:

@@ -166,7 +166,7 @@ def robot_force(cluster: Cluster, c: Array, tau: Array) -> Array:
     return np.linalg.solve(cluster.jacobian_inverse(c).T, tau)
 
 
-def cluster_force(cluster: Cluster, c: Array, f: Array) -> Array:
+def cluster_force(cluster: Cluster, c: Array, f: Array, jinv: Array | None = None) -> Array:
     """Eq. (14): tau = (J^T)^-1 f = (J^-1)^T f, robot forces -> cluster forces.
 
     Two robots pushing 10 N each along +x at y = +-0.5 m:
@@ -174,7 +174,8 @@ def cluster_force(cluster: Cluster, c: Array, f: Array) -> Array:
     >>> (cluster_force(TwoRobotCluster(), np.array([0, 0, 0, .5, 0, 0.]), np.array([10., 0, 0, 10, 0, 0])).round(6) + 0.0).tolist()
     [20.0, 0.0, 0.0, 0.0, 0.0, 0.0]
     """
-    return cluster.jacobian_inverse(c).T @ f
+    ji = cluster.jacobian_inverse(c) if jinv is None else jinv  # pass J^-1 if already known
+    return ji.T @ f
 
 
 def robot_forces_from_plates(forces_n: Array, normal_angles_rad: Array) -> Array:

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.cluster import Cluster
-from control.geometry import Array, wrap_angles
+from control.geometry import Array, wrap_angle
 
 
 def _vec6(default: float) -> tuple[float, ...]:
@@ -105,8 +105,9 @@ def position_law(c_d: Array, c: Array, kp: Array, angular: tuple[bool, ...]) -> 
     [0.0, -0.1, 0.0, 0.1, -0.0832, 0.0]
     """
     err = np.asarray(c_d - c, dtype=float)
-    mask = np.array(angular)
-    err[mask] = wrap_angles(err[mask])
+    for i, is_angle in enumerate(angular):  # a scalar loop: cheaper than numpy on 6 entries
+        if is_angle:
+            err[i] = wrap_angle(float(err[i]))
     return err * kp  # type: ignore[no-any-return]
 
 
@@ -192,14 +193,14 @@ def hybrid_step(p: HybridParams, state: HybridState, angular: tuple[bool, ...], 
 
 
 def robot_velocities_world(cluster: Cluster, c: Array, cdot_cmd: Array,
-                           box_heading_rad: float) -> Array:
+                           box_heading_rad: float, jinv: Array | None = None) -> Array:
     """Eq. (10) then {O} -> world: robot-space velocities (vx, vy, omega) per robot.
 
     >>> from control.cluster import TwoRobotCluster
     >>> robot_velocities_world(TwoRobotCluster(), np.array([0, 0, 0, .5, 0, 0.]), np.array([.1, 0, 0, 0, 0, 0]), math.pi / 2).round(6).tolist()
     [0.0, 0.1, 0.0, 0.0, 0.1, 0.0]
     """
-    rd = cluster.jacobian_inverse(c) @ cdot_cmd
+    rd = (cluster.jacobian_inverse(c) if jinv is None else jinv) @ cdot_cmd
     cs, sn = math.cos(box_heading_rad), math.sin(box_heading_rad)
     out = rd.copy()
     for i in range(cluster.n_robots):
