@@ -11,6 +11,20 @@ from typing import Any
 from testbed.config import ConfigError
 
 
+def _print_metrics(title: str, rows: list[tuple[str, Any]]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from testbed.analysis import TABLE_HEADER, metrics_table
+
+    table = Table(title=title)
+    for h in TABLE_HEADER:
+        table.add_column(h)
+    for row in metrics_table(rows):
+        table.add_row(*row)
+    Console().print(table)
+
+
 def _progress_printer(trial: int) -> Any:
     from rich.console import Console
 
@@ -33,9 +47,7 @@ def _progress_printer(trial: int) -> Any:
 
 def cmd_run(a: argparse.Namespace) -> int:
     from rich.console import Console
-    from rich.table import Table
 
-    from testbed.analysis import TABLE_HEADER, metrics_table
     from testbed.launch import run_sim_trial, run_zenoh_trial
     from testbed.scenario import for_trial, load_scenario
 
@@ -69,12 +81,8 @@ def cmd_run(a: argparse.Namespace) -> int:
             console.print(f"[red]trial {res.trial + 1}: processes died: {', '.join(res.deaths)}[/]")
         console.print(f"trial {res.trial + 1} ended: {res.ended} after {res.sim_s:.1f} s "
                       f"(wall {res.wall_s:.1f} s)")
-    table = Table(title=f"{a.scenario}: the paper's metrics (truth-based)")
-    for h in TABLE_HEADER:
-        table.add_column(h)
-    for row in metrics_table([(f"trial {r.trial + 1}", r.metrics) for r in results]):
-        table.add_row(*row)
-    console.print(table)
+    _print_metrics(f"{a.scenario}: the paper's metrics (truth-based)",
+                   [(f"trial {r.trial + 1}", r.metrics) for r in results])
     console.print("d is the cluster size of Sec. III (half the robot spacing); set point "
                   f"{base.controller.c_d[3]} m.")
     return 1 if failed else 0
@@ -139,25 +147,19 @@ def cmd_info(a: argparse.Namespace) -> int:
 def cmd_analyze(a: argparse.Namespace) -> int:
     import io
 
-    from rich.console import Console
-    from rich.table import Table
-
     from testbed.analysis import (
-        TABLE_HEADER,
         metrics,
-        metrics_table,
         series_from_truth,
         truths_from_log,
     )
     from testbed.mcaplog import read_metadata
-    from testbed.scenario import parse_scenario
+    from testbed.scenario import scenario_from_metadata
 
     rows, loaded, scen = [], [], None
     for path in a.logs:
         data = Path(path).read_bytes()
         md = read_metadata(io.BytesIO(data))
-        overrides = [o for o in md.get("overrides", "").split("\n") if o]
-        sc = parse_scenario(md.get("scenario", ""), overrides)
+        sc = scenario_from_metadata(md)
         scen = scen or sc
         name = Path(path).stem
         rows.append((name, metrics(series_from_truth(truths_from_log(io.BytesIO(data)), sc), sc)))
@@ -165,12 +167,7 @@ def cmd_analyze(a: argparse.Namespace) -> int:
             from testbed.plots import load_log
 
             loaded.append(load_log(name, data, sc))
-    table = Table(title="the paper's metrics (truth-based)")
-    for h in TABLE_HEADER:
-        table.add_column(h)
-    for row in metrics_table(rows):
-        table.add_row(*row)
-    Console().print(table)
+    _print_metrics("the paper's metrics (truth-based)", rows)
     if a.plots and scen is not None:
         from testbed.plots import write_all
 

@@ -40,7 +40,7 @@ from foxglove.messages import (
 from testbed.codec import DecodeError, decode, json_schema, to_dict
 from testbed.mcaplog import read_metadata, read_records
 from testbed.messages import ControllerStatus, TrackedPose, TruthState, VelocityCommand
-from testbed.scenario import Scenario, build_path, parse_scenario
+from testbed.scenario import Scenario, build_path, parse_scenario, scenario_from_metadata
 
 BOX_COLOR = Color(r=0.8, g=0.6, b=0.3, a=0.9)
 ROBOT_COLOR = Color(r=0.2, g=0.4, b=0.9, a=0.9)
@@ -130,9 +130,7 @@ def _point(path: Any, s_m: float) -> tuple[float, float]:
 
 
 def scenario_from_log(data: bytes) -> Scenario:
-    md = read_metadata(io.BytesIO(data))
-    overrides = [o for o in md.get("overrides", "").split("\n") if o]
-    return parse_scenario(md.get("scenario", ""), overrides)
+    return scenario_from_metadata(read_metadata(io.BytesIO(data)))
 
 
 def export(log_path: str, out_path: str) -> int:

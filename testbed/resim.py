@@ -24,7 +24,7 @@ from testbed.codec import DecodeError, decode, encode, to_dict
 from testbed.mcaplog import read_metadata, read_records
 from testbed.messages import LinkDecision
 from testbed.nodes import build_node
-from testbed.scenario import Scenario, parse_scenario
+from testbed.scenario import Scenario, scenario_from_metadata
 
 
 @dataclass
@@ -53,8 +53,7 @@ def scenario_of(data: bytes, overrides: list[str] | None = None) -> tuple[Scenar
     md = read_metadata(io.BytesIO(data))
     if md.get("runtime") != "sim" or "box_pose" not in md:
         raise ValueError("resim needs a log of the simulation driver (runtime = sim)")
-    base = [o for o in md.get("overrides", "").split("\n") if o]
-    sc = parse_scenario(md["scenario"], base + list(overrides or []))
+    sc = scenario_from_metadata(md, overrides)
     sc = replace(sc, run=replace(sc.run, seed=int(md["seed"]), run_id=md["run_id"]))
     x, y, h = json.loads(md["box_pose"])
     return sc, (float(x), float(y), float(h))

@@ -234,6 +234,12 @@ def parse_scenario(text: str, overrides: list[str] | None = None, source: str = 
     return replace(sc, text=text)  # the file as written; overrides are stored beside it
 
 
+def scenario_from_metadata(md: dict[str, str], extra: list[str] | None = None) -> Scenario:
+    """The scenario a log was made with: its stored text and overrides (+ ``extra``)."""
+    overrides = [o for o in md.get("overrides", "").split("\n") if o]
+    return parse_scenario(md.get("scenario", ""), overrides + list(extra or []), "log metadata")
+
+
 def load_scenario(path: str | FsPath, overrides: list[str] | None = None) -> Scenario:
     p = FsPath(path)
     try:
