@@ -51,6 +51,10 @@ class Line:
     def end_heading_rad(self) -> float:
         return self.heading_rad
 
+    def point_at(self, s_m: float) -> tuple[float, float]:
+        f = s_m / self.length_m
+        return self.x0 + f * (self.x1 - self.x0), self.y0 + f * (self.y1 - self.y0)
+
     def project(self, x: float, y: float, lo: bool, hi: bool) -> Projection:
         """Projection; ``lo``/``hi`` allow extension before the start/after the end."""
         length = self.length_m
@@ -89,6 +93,11 @@ class Arc:
 
     def end_heading_rad(self) -> float:
         return self._at(self.start_rad + self.sweep_rad)[2]
+
+    def point_at(self, s_m: float) -> tuple[float, float]:
+        sgn = 1.0 if self.sweep_rad > 0 else -1.0
+        x, y, _ = self._at(self.start_rad + sgn * s_m / self.radius_m)
+        return x, y
 
     def project(self, x: float, y: float, lo: bool, hi: bool) -> Projection:
         sgn = 1.0 if self.sweep_rad > 0 else -1.0
@@ -159,6 +168,18 @@ class Path:
             h = seg.end_heading_rad()
             segs.append(seg)
         return cls(segs)
+
+    def point_at(self, s_m: float) -> tuple[float, float]:
+        """The path point at arc length ``s_m``, clamped to [0, length].
+
+        >>> Path.chain(0, 0, 0, [("line", 2.0, 0.0), ("arc", 1.0, math.pi / 2)]).point_at(10.0)
+        (3.0, 1.0)
+        """
+        s = min(max(s_m, 0.0), self.length_m)
+        for seg, start in zip(self.segments, self.starts_m):
+            if s <= start + seg.length_m:
+                return seg.point_at(s - float(start))
+        return self.segments[-1].point_at(self.segments[-1].length_m)
 
     def project(self, x_m: float, y_m: float) -> Projection:
         """Closest point (first segment wins ties).

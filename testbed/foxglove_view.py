@@ -66,12 +66,8 @@ class Converter:
         self._json: dict[str, Any] = {}
         path = build_path(sc.path)
         n = 100
-        pts = []
-        for i in range(n + 1):
-            s = path.length_m * i / n
-            p = path.project(*_point(path, s))
-            pts.append(Point3(x=p.x_m, y=p.y_m, z=0.0))
-        self.path_points = pts
+        self.path_points = [Point3(x=x, y=y, z=0.0)
+                            for x, y in (path.point_at(path.length_m * i / n) for i in range(n + 1))]
 
     def _json_channel(self, topic: str, cls: type) -> Any:
         ch = self._json.get(topic)
@@ -121,12 +117,6 @@ class Converter:
                                                      color=PATH_COLOR)]))
         self.scene.log(SceneUpdate(entities=ents), log_time=t)
         self.tf.log(FrameTransforms(transforms=tfs), log_time=t)
-
-
-def _point(path: Any, s_m: float) -> tuple[float, float]:
-    from testbed.plots import _point_at
-
-    return _point_at(path, s_m)
 
 
 def scenario_from_log(data: bytes) -> Scenario:

@@ -303,6 +303,7 @@ def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: 
             zs.start_recorder(out)
             zs.start(node_names(sc))
             start = time.monotonic()
+            elapsed = 0.0
             zs.event("trial", "start", 0)
             pending_kills = dict(kill_after or {})
             next_report = start
@@ -340,4 +341,4 @@ def run_zenoh_trial(scenario_path: str, overrides: list[str], trial: int, seed: 
     with open(out, "rb") as f:
         m = metrics(series_from_truth(truths_from_log(f), sc), sc)
     wall = time.perf_counter() - t_wall
-    return TrialOutcome(trial, out, m, wall, wall, ended, deaths, monitor.last)
+    return TrialOutcome(trial, out, m, wall, elapsed, ended, deaths, monitor.last)

@@ -23,7 +23,7 @@ import sys
 import threading
 import time
 import tomllib
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.config import ConfigError, build
@@ -45,7 +45,6 @@ class Manifest:
     zenoh_config: str = ""
     launcher: str = "ip netns exec {host} {cmd}"
     out: str = "out/hosts"
-    lease_note: str = field(default="", repr=False)
 
     def routers(self) -> list[str]:
         return [f"tcp/{h.address}:{h.router_port}" for h in self.hosts.values() if h.router_port]

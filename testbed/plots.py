@@ -71,7 +71,7 @@ def fig_paths(logs: list[LogData], sc: Scenario) -> Any:
     fig, ax = plt.subplots(figsize=(8, 4))
     path = build_path(sc.path)
     s = np.linspace(0.0, path.length_m, 200)
-    pts = np.array([_point_at(path, v) for v in s])
+    pts = np.array([path.point_at(v) for v in s])
     ax.plot(pts[:, 0], pts[:, 1], "k--", label="desired path")
     for lg in logs:
         ax.plot(lg.series.box[:, 0], lg.series.box[:, 1], label=lg.name)
@@ -81,20 +81,6 @@ def fig_paths(logs: list[LogData], sc: Scenario) -> Any:
     ax.legend(fontsize=8)
     ax.set_title("Box paths (Fig. 5)")
     return fig
-
-
-def _point_at(path: Any, s_m: float) -> tuple[float, float]:
-    for seg, start in zip(path.segments, path.starts_m):
-        if s_m <= start + seg.length_m + 1e-9:
-            local = s_m - start
-            if hasattr(seg, "x0"):
-                f = local / seg.length_m
-                return seg.x0 + f * (seg.x1 - seg.x0), seg.y0 + f * (seg.y1 - seg.y0)
-            sgn = 1.0 if seg.sweep_rad > 0 else -1.0
-            a = seg.start_rad + sgn * local / seg.radius_m
-            return seg.cx + seg.radius_m * np.cos(a), seg.cy + seg.radius_m * np.sin(a)
-    last = path.segments[-1]
-    return (last.x1, last.y1) if hasattr(last, "x1") else _point_at(path, path.length_m - 1e-9)
 
 
 def fig_time(logs: list[LogData], sc: Scenario) -> Any:

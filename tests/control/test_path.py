@@ -67,3 +67,10 @@ def test_bad_paths_are_refused():
         Path([])
     with pytest.raises(ValueError, match="unknown segment kind"):
         Path.chain(0, 0, 0, [("spiral", 1.0, 0.0)])
+
+
+def test_point_at_lies_on_the_path_at_that_arc_length():
+    p = Path.chain(1.0, -1.0, 0.3, [("line", 2.0, 0.0), ("arc", 3.0, -1.0), ("line", 1.0, 0.0)])
+    for s in np.linspace(0.0, p.length_m, 37):
+        pr = p.project(*p.point_at(s))
+        assert pr.s_m == pytest.approx(s, abs=1e-9) and pr.e_ct_m == pytest.approx(0.0, abs=1e-9)

@@ -140,8 +140,10 @@ def test_rate_cap_queues_then_tail_drops(driver):
     capacity = 2.0 * 16000 / size_bits + 10
     assert c.dropped_queue > 0
     assert len(rx.got) <= capacity * 1.05
-    times = np.sort([s for s, _ in rx.got])
-    assert len(times) > 0.5 * capacity
+    assert len(rx.got) > 0.5 * capacity
+    # queued messages wait: the last delivered ones are late by about the queue's drain time
+    late = max(d for _, d in rx.got) * 1e-9
+    assert late > 8 * size_bits / 16000
 
 
 @pytest.mark.parametrize("driver", DRIVERS)
