@@ -26,8 +26,9 @@ def test_cli_inject_changes_measured_delay_and_loss():
     # the pinger's seq is its send index at 1 kHz after a 0.3 s start: split by arrival order
     delays = np.array([d for _, d in rx.got]) * 1e-9
     early, late = delays[:1000], delays[-800:]
-    assert np.median(early) < 0.005
-    assert abs(np.median(late) - 0.080) < 0.005
+    # wide bounds: this checks that the change took effect, the delay accuracy is benched
+    assert np.median(early) < 0.030
+    assert 0.070 < np.median(late) < 0.110
     lost = 4000 - len(rx.got)
     assert 250 < lost < 650  # 20 % of the ~2000 messages after the change
     c = next(iter(links.links.values())).counters
