@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import re
 import sys
 from pathlib import Path
@@ -110,7 +111,8 @@ def cmd_router(a: argparse.Namespace) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    with Router(tuple(a.listen), a.config):
+    with Router(tuple(a.listen), a.config, connect=tuple(a.connect), certs=a.certs,
+                identity=a.identity, acl=a.acl):
         print(f"router listening on {', '.join(a.listen)}", flush=True)
         stop.wait()
     return 0
@@ -285,6 +287,30 @@ def cmd_up(a: argparse.Namespace) -> int:
     return up_all(m, a.manifest)
 
 
+def cmd_certs(a: argparse.Namespace) -> int:
+    from testbed.certs import make_certs
+    from testbed.manifest import load_manifest, make_manifest_certs
+
+    if a.manifest:
+        m = load_manifest(a.manifest)
+        if a.out:
+            m = dataclasses.replace(m, certs=a.out)
+        written = make_manifest_certs(m)
+        where = m.certs
+    else:
+        if not (a.out and a.identity):
+            raise ConfigError("testbed certs: expected MANIFEST, or --out DIR and --identity NAME")
+        ids = {}
+        for spec in a.identity:  # NAME or NAME=ADDR,ADDR
+            name, _, addrs = spec.partition("=")
+            ids[name] = [x for x in addrs.split(",") if x]
+        written = make_certs(a.out, ids)
+        where = a.out
+    print(f"CA {where}/ca.pem; " + ", ".join(p.stem for p in written)
+          + (f"; access control {where}/acl.json" if a.manifest else ""))
+    return 0
+
+
 _UNITS = {"ms": 1e-3, "us": 1e-6, "s": 1.0}
 
 
@@ -376,7 +402,13 @@ def build_parser() -> argparse.ArgumentParser:
     n.add_argument("name")
     ro = sub.add_parser("router", help="run a Zenoh router (a Python session in router mode)")
     ro.add_argument("--listen", "-l", action="append", default=[], required=True)
+    ro.add_argument("--connect", "-e", action="append", default=[],
+                    help="other routers to connect to (repeatable)")
     ro.add_argument("--config", "-c", default=None)
+    ro.add_argument("--certs", default=None, metavar="DIR", help="mutual TLS certificates")
+    ro.add_argument("--identity", default=None, help="the router's certificate name")
+    ro.add_argument("--acl", default=None, metavar="FILE",
+                    help="JSON access_control to enforce (written by `testbed certs`)")
     sub.add_parser("record", help="record a run to MCAP (see testbed record --help)",
                    add_help=False)
     i = sub.add_parser("info", help="channels, counts, rates, gaps of a log")
@@ -416,6 +448,11 @@ def build_parser() -> argparse.ArgumentParser:
     up.add_argument("manifest")
     up.add_argument("--host", default=None)
     up.add_argument("--epoch-ns", type=int, default=None)
+    ce = sub.add_parser("certs", help="a CA and one certificate per identity (mutual TLS)")
+    ce.add_argument("manifest", nargs="?", help="make every identity of this host manifest")
+    ce.add_argument("--out", default=None, help="directory (default: the manifest's certs)")
+    ce.add_argument("--identity", action="append", default=[], metavar="NAME[=ADDR,...]",
+                    help="without a manifest: an identity and the addresses it serves on")
     rs = sub.add_parser("resim", help="re-run one node on a log's inputs; compare its outputs")
     rs.add_argument("log")
     rs.add_argument("--node", required=True, help="controller, tracker, plant or robot_<id>")
@@ -450,7 +487,7 @@ def main(argv: list[str] | None = None) -> int:
     a = p.parse_args(argv)
     handler = {"run": cmd_run, "router": cmd_router, "info": cmd_info, "analyze": cmd_analyze,
                "recover": cmd_recover, "inject": cmd_inject, "resim": cmd_resim, "replay": cmd_replay, "sweep": cmd_sweep, "export": cmd_export,
-               "view": cmd_view, "up": cmd_up}[a.cmd]
+               "view": cmd_view, "up": cmd_up, "certs": cmd_certs}[a.cmd]
     return _guard(lambda: handler(a))
 
 

@@ -6,6 +6,11 @@ MANIFEST`` starts every host through the manifest's ``launcher`` template
 (``ssh ...`` for real machines, ``ip netns exec ...`` for tests), watches
 them and stops them all on SIGINT/SIGTERM.
 
+Locked down (``secure = true``): every link is TLS with client
+certificates (mutual TLS, certificates from ``testbed certs MANIFEST`` in
+``certs``), each process connects as its own identity, and the routers
+enforce :func:`testbed.security.access_control`.
+
 Clocks: latency figures across hosts use each message's ``stamp_ns`` (the
 sender's wall clock) against the receiver's wall clock, so the hosts must be
 NTP/PTP-synchronised; in the namespace tests all hosts share one kernel
@@ -15,6 +20,7 @@ outages line up.
 
 from __future__ import annotations
 
+import json
 import os
 import shlex
 import signal
@@ -27,6 +33,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from testbed.config import ConfigError, build
+from testbed.security import OPERATOR, ROUTER_PREFIX
 
 
 @dataclass(frozen=True, slots=True)
@@ -45,9 +52,22 @@ class Manifest:
     zenoh_config: str = ""
     launcher: str = "ip netns exec {host} {cmd}"
     out: str = "out/hosts"
+    secure: bool = False  # mutual TLS + access control on every link
+    certs: str = "out/certs"  # where `testbed certs` writes (never commit private keys)
 
     def routers(self) -> list[str]:
-        return [f"tcp/{h.address}:{h.router_port}" for h in self.hosts.values() if h.router_port]
+        proto = "tls" if self.secure else "tcp"
+        return [f"{proto}/{h.address}:{h.router_port}" for h in self.hosts.values() if h.router_port]
+
+    def identities(self) -> dict[str, list[str]]:
+        """Every certificate identity and the addresses it serves on."""
+        ids: dict[str, list[str]] = {OPERATOR: []}
+        for name, h in self.hosts.items():
+            if h.router_port:
+                ids[ROUTER_PREFIX + name] = [h.address]
+            for n in h.nodes:
+                ids[n] = [h.address]
+        return ids
 
     def __post_init__(self) -> None:
         if not self.routers():
@@ -71,9 +91,8 @@ def load_manifest(path: str | Path) -> Manifest:
 def _node_argv(m: Manifest, name: str, run_id: str, epoch_ns: int, out_dir: Path) -> list[str]:
     from testbed.nodes import module_for
 
-    common = ["--mode", "client", *sum((["--connect", e] for e in m.routers()), [])]
-    if m.zenoh_config:
-        common += ["--config", m.zenoh_config]
+    common = ["--mode", "client", *sum((["--connect", e] for e in m.routers()), []),
+              *_zenoh_flags(m, name)]
     sets = sum((["--set", s] for s in m.set), [])
     if name == "recorder":
         return [sys.executable, "-m", "testbed.recorder", "--run", run_id, "--out",
@@ -84,6 +103,31 @@ def _node_argv(m: Manifest, name: str, run_id: str, epoch_ns: int, out_dir: Path
     if robot_id is not None:
         argv += ["--robot-id", str(robot_id)]
     return argv
+
+
+def _zenoh_flags(m: Manifest, identity: str) -> list[str]:
+    flags = ["--config", m.zenoh_config] if m.zenoh_config else []
+    if m.secure:
+        flags += ["--certs", m.certs, "--identity", identity]
+    return flags
+
+
+def write_acl(m: Manifest, path: Path) -> Path:
+    """The routers' access control for this manifest's identities, as JSON."""
+    from testbed.security import access_control
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(access_control(list(m.identities())), indent=1))
+    return path
+
+
+def make_manifest_certs(m: Manifest) -> list[Path]:
+    """``testbed certs MANIFEST``: the CA, every identity's pair and ``acl.json``."""
+    from testbed.certs import make_certs
+
+    written = make_certs(m.certs, m.identities())
+    write_acl(m, Path(m.certs) / "acl.json")
+    return written
 
 
 def up_host(m: Manifest, host: str, epoch_ns: int | None = None,
@@ -102,11 +146,18 @@ def up_host(m: Manifest, host: str, epoch_ns: int | None = None,
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     procs: list[Proc] = []
+    if m.secure:  # fail here, with the fix, rather than in every child
+        from testbed.security import tls_config
+
+        for ident in [*h.nodes, *([ROUTER_PREFIX + host] if h.router_port else [])]:
+            tls_config(m.certs, ident)
     if h.router_port:
-        argv = [sys.executable, "-m", "testbed.cli", "router", "--listen",
-                f"tcp/{h.address}:{h.router_port}"]
-        if m.zenoh_config:
-            argv += ["--config", m.zenoh_config]
+        me = f"{'tls' if m.secure else 'tcp'}/{h.address}:{h.router_port}"
+        argv = [sys.executable, "-m", "testbed.cli", "router", "--listen", me,
+                *sum((["--connect", e] for e in m.routers() if e != me), []),
+                *_zenoh_flags(m, ROUTER_PREFIX + host)]
+        if m.secure:
+            argv += ["--acl", str(write_acl(m, out_dir / "acl.json"))]
         procs.append(spawn("router", argv, out_dir))
         time.sleep(1.0)
     for n in h.nodes:

@@ -46,6 +46,9 @@ class ZenohArgs:
     listen: tuple[str, ...] = ()
     config: str | None = None
     scouting: bool = False
+    certs: str | None = None  # with identity: mutual TLS (see testbed.security)
+    identity: str | None = None
+    acl: str | None = None  # a JSON file of Zenoh ``access_control`` (routers)
 
 
 def add_zenoh_args(parser: Any) -> None:
@@ -59,10 +62,15 @@ def add_zenoh_args(parser: Any) -> None:
     g.add_argument("--config", "-c", default=None, help="Zenoh JSON5 config file")
     g.add_argument("--scouting", action="store_true",
                    help="enable multicast scouting (off by default: explicit endpoints)")
+    g.add_argument("--certs", default=None, metavar="DIR",
+                   help="certificate directory from `testbed certs` (mutual TLS)")
+    g.add_argument("--identity", default=None,
+                   help="this process's certificate name in --certs (e.g. controller)")
 
 
 def zenoh_args_from(ns: Any) -> ZenohArgs:
-    return ZenohArgs(ns.mode, tuple(ns.connect), tuple(ns.listen), ns.config, ns.scouting)
+    return ZenohArgs(ns.mode, tuple(ns.connect), tuple(ns.listen), ns.config, ns.scouting,
+                     ns.certs, ns.identity)
 
 
 def make_config(za: ZenohArgs) -> zenoh.Config:
@@ -75,6 +83,19 @@ def make_config(za: ZenohArgs) -> zenoh.Config:
     if not za.scouting:
         conf.insert_json5("scouting/multicast/enabled", "false")
         conf.insert_json5("scouting/gossip/enabled", "true")
+    if za.certs or za.identity:
+        from testbed.security import tls_config
+
+        if not (za.certs and za.identity):
+            raise ConfigError("--certs and --identity: expected both (mutual TLS needs a "
+                              "certificate directory and this process's name in it)")
+        conf.insert_json5("transport/link/tls", json.dumps(tls_config(za.certs, za.identity)))
+    if za.acl:
+        try:
+            conf.insert_json5("access_control", json.dumps(json.loads(open(za.acl).read())))
+        except (OSError, ValueError) as exc:
+            raise ConfigError(f"--acl {za.acl}: expected a JSON access_control object ({exc})") \
+                from None
     return conf
 
 
@@ -303,8 +324,11 @@ def publish_once(za: ZenohArgs, outs: list[Out], sender: str = "cli",
 class Router:
     """A Zenoh router: a Python session opened in router mode."""
 
-    def __init__(self, listen: tuple[str, ...], config: str | None = None) -> None:
-        self.args = ZenohArgs(mode="router", listen=listen, config=config)
+    def __init__(self, listen: tuple[str, ...], config: str | None = None, *,
+                 connect: tuple[str, ...] = (), certs: str | None = None,
+                 identity: str | None = None, acl: str | None = None) -> None:
+        self.args = ZenohArgs(mode="router", listen=listen, connect=connect, config=config,
+                              certs=certs, identity=identity, acl=acl)
         self.session: zenoh.Session | None = None
 
     def __enter__(self) -> zenoh.Session:

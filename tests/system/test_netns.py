@@ -2,7 +2,8 @@
 
 tb-ctl (controller) 10.77.0.1, tb-rob (robots) 10.77.0.2, tb-plt (plant,
 tracker, recorder, router) 10.77.0.3; the test itself sits on the bridge at
-10.77.0.254. The paper scenario runs across them over TCP; then the
+10.77.0.254. The paper scenario runs across them over TCP, and again
+locked down (mutual TLS, access control at the router); then the
 controller host's link goes down: the robots must stop by watchdog and the
 controller must hold; link up: the run recovers.
 """
@@ -31,8 +32,16 @@ def sh(*cmd, check=True):
 
 def teardown():
     for h in HOSTS:
+        for pid in sh("ip", "netns", "pids", h, check=False).stdout.split():
+            sh("kill", "-9", pid, check=False)  # a namespace lives while a process is in it
         sh("ip", "netns", "del", h, check=False)
+        sh("ip", "link", "del", f"tbp-{h[3:]}", check=False)  # deletes both ends of the pair
     sh("ip", "link", "del", BRIDGE, check=False)
+    for _ in range(50):  # namespaces and their links go away asynchronously
+        if not any(sh("ip", "link", "show", f"tbp-{h[3:]}", check=False).returncode == 0
+                   for h in HOSTS):
+            return
+        time.sleep(0.1)
 
 
 def can_make_namespaces():
@@ -67,12 +76,19 @@ def hosts():
         teardown()
 
 
-def test_three_hosts_converge_survive_a_cut_link_and_recover(hosts, tmp_path):
+@pytest.mark.parametrize("secure", [False, True], ids=["tcp", "locked-down"])
+def test_three_hosts_converge_survive_a_cut_link_and_recover(hosts, tmp_path, secure):
     manifest = tmp_path / "m.toml"
+    certs = tmp_path / "certs"
+    lock = f'\nsecure = true\ncerts = "{certs}"' if secure else ""
     manifest.write_text(open("deploy/hosts/three_hosts.toml").read().replace(
-        'out = "out/hosts"', f'out = "{tmp_path}/out"').replace(
+        'out = "out/hosts"', f'out = "{tmp_path}/out"{lock}').replace(
         "set = []", 'set = ["path.segments=[{kind = \\"line\\", length_m = 30.0}]", "run.duration_s=300.0"]')
         .replace("trial = 0", "trial = 1"))
+    if secure:
+        sh(sys.executable, "-m", "testbed.cli", "certs", str(manifest))
+    observer = ZenohArgs(mode="client", connect=(f"{'tls' if secure else 'tcp'}/10.77.0.3:7447",),
+                         certs=str(certs) if secure else None, identity="operator" if secure else None)
     up = subprocess.Popen([sys.executable, "-m", "testbed.cli", "up", str(manifest)],
                           start_new_session=True)
     run = "paper-t1"
@@ -81,7 +97,7 @@ def test_three_hosts_converge_survive_a_cut_link_and_recover(hosts, tmp_path):
             if sh("ip", "netns", "exec", "tb-plt", "ss", "-ltn", check=False).stdout.count(":7447"):
                 break
             time.sleep(0.5)
-        with open_session(ZenohArgs(mode="client", connect=("tcp/10.77.0.3:7447",))) as s:
+        with open_session(observer) as s:
             status = Subscriber(s, keys.status(run))
             truth = Subscriber(s, keys.truth(run))
             # 1. it runs across the hosts and converges
@@ -144,8 +160,9 @@ def test_three_hosts_converge_survive_a_cut_link_and_recover(hosts, tmp_path):
     detect_s = after[0][0] - t_cut * 1e-9
     lost = [t - t_cut * 1e-9 for t, w in after if w.startswith("peer lost")]
     recover_s = (resumed - t_up) * 1e-9
-    print(f"\nnetns timings: robots stopped {stop_s:.2f} s after the cut (watchdog 0.5 s); controller "
+    print(f"\nnetns timings ({'TLS + access control' if secure else 'TCP'}): robots stopped {stop_s:.2f} s after the cut (watchdog 0.5 s); controller "
           f"held after {detect_s:.2f} s ({after[0][1].strip()}); liveliness loss seen after "
           f"{lost[0] if lost else float('nan'):.2f} s; resumed {recover_s:.2f} s after link up")
     assert stop_s < 0.5 + 0.2 / 0.3 + 0.5
     assert detect_s < 1.5
+    assert lost, "the controller never saw the robots' liveliness tokens go"
