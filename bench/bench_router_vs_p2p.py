@@ -1,5 +1,7 @@
 """One-way latency through a router between two network namespaces, against
-direct peer-to-peer in the same run (issue 8). Needs root and iproute2.
+direct peer-to-peer in the same run (issue 8), and through a locked-down router
+(mutual TLS + access control, the manifest's ``secure = true``). Needs root
+and iproute2.
 
 Hosts: tbb-a 10.79.0.1 (publisher), tbb-b 10.79.0.2 (subscriber), tbb-r
 10.79.0.3 (router), all on a bridge. The one clock of the kernel is shared,
@@ -11,12 +13,14 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
 
 HOSTS = {"tbb-a": "10.79.0.1", "tbb-b": "10.79.0.2", "tbb-r": "10.79.0.3"}
 N = 3000
+KEY = "tb/bench/robot/1/cmd"  # a key the access control lets the controller publish
 
 
 def sh(*cmd: str) -> None:
@@ -50,16 +54,19 @@ def role(name: str, mode: str, endpoint_args: list[str]) -> None:
 
     listen = tuple(a[2:] for a in endpoint_args if a.startswith("l="))
     connect = tuple(a[2:] for a in endpoint_args if a.startswith("c="))
+    certs = next((a[6:] for a in endpoint_args if a.startswith("certs=")), None)
+    identity = ("robot_1" if name == "sub" else "controller") if certs else None
     sys.setswitchinterval(0.0005)
-    with open_session(ZenohArgs(mode=mode, listen=listen, connect=connect)) as s:
+    with open_session(ZenohArgs(mode=mode, listen=listen, connect=connect, certs=certs,
+                                identity=identity)) as s:
         if name == "sub":
             lat: list[int] = []
-            s.declare_subscriber("bench/lat", lambda smp: lat.append(
+            s.declare_subscriber(KEY, lambda smp: lat.append(
                 time.time_ns() - int.from_bytes(smp.payload.to_bytes(), "little")))
             time.sleep(1.5 + N / 1000 + 1.0)
             print(json.dumps(lat))
         else:
-            pub = s.declare_publisher("bench/lat")
+            pub = s.declare_publisher(KEY)
             time.sleep(1.5)
             t = time.perf_counter()
             for _ in range(N):
@@ -80,24 +87,51 @@ def run_pair(sub_args: list[str], pub_args: list[str], mode: str) -> np.ndarray:
     return np.array(json.loads(out)) * 1e-6
 
 
+def start_router(listen: str, *extra: str) -> subprocess.Popen[bytes]:
+    r = subprocess.Popen(["ip", "netns", "exec", "tbb-r", sys.executable, "-m", "testbed.cli",
+                          "router", "--listen", listen, *extra], stdout=subprocess.DEVNULL)
+    time.sleep(1.5)
+    return r
+
+
+def stop(router: subprocess.Popen[bytes]) -> None:
+    router.terminate()
+    router.wait(10)
+
+
 def main() -> None:
+    from testbed.certs import make_certs
+    from testbed.security import access_control
+
+    certs = tempfile.mkdtemp(prefix="tb-bench-certs-")
+    make_certs(certs, {"router-r": ["10.79.0.3"], "controller": [], "robot_1": []})
+    acl = f"{certs}/acl.json"
+    with open(acl, "w") as f:
+        json.dump(access_control(["router-r", "controller", "robot_1"]), f)
     setup()
-    router = None
     try:
         p2p = run_pair(["l=tcp/10.79.0.2:7450"], ["c=tcp/10.79.0.2:7450"], "peer")
-        router = subprocess.Popen(["ip", "netns", "exec", "tbb-r", sys.executable, "-m", "testbed.cli",
-                                   "router", "--listen", "tcp/10.79.0.3:7447"], stdout=subprocess.DEVNULL)
-        time.sleep(1.5)
-        via = run_pair(["c=tcp/10.79.0.3:7447"], ["c=tcp/10.79.0.3:7447"], "client")
+        router = start_router("tcp/10.79.0.3:7447")
+        try:
+            via = run_pair(["c=tcp/10.79.0.3:7447"], ["c=tcp/10.79.0.3:7447"], "client")
+        finally:
+            stop(router)
+        router = start_router("tls/10.79.0.3:7448", "--certs", certs, "--identity", "router-r",
+                              "--acl", acl)
+        try:
+            ep = ["c=tls/10.79.0.3:7448", f"certs={certs}"]
+            locked = run_pair(ep, ep, "client")
+        finally:
+            stop(router)
     finally:
-        if router:
-            router.terminate()
-            router.wait(10)
         teardown()
-    for name, a in (("peer-to-peer", p2p), ("through router", via)):
-        print(f"{name:15s}: {len(a)} msgs, median {np.median(a):.3f} ms, p99 {np.percentile(a, 99):.3f} ms")
-    print(f"ratio router/p2p: median {np.median(via) / np.median(p2p):.2f}, "
-          f"p99 {np.percentile(via, 99) / np.percentile(p2p, 99):.2f}")
+    rows = (("peer-to-peer", p2p), ("through router", via), ("locked-down router", locked))
+    for name, a in rows:
+        print(f"{name:18s}: {len(a)} msgs, median {np.median(a):.3f} ms, p99 {np.percentile(a, 99):.3f} ms")
+    for name, a in rows[1:]:
+        print(f"ratio {name}/p2p: median {np.median(a) / np.median(p2p):.2f}, "
+              f"p99 {np.percentile(a, 99) / np.percentile(p2p, 99):.2f}")
+    print(f"ratio locked-down/plain router: median {np.median(locked) / np.median(via):.2f}")
 
 
 if __name__ == "__main__":
