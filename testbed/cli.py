@@ -122,14 +122,24 @@ def cmd_info(a: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
+    from testbed.clocks import parse_detail
+    from testbed.codec import DecodeError, decode
     from testbed.mcaplog import read_records
 
     stats: dict[str, list[int]] = {}
     schemas: dict[str, str] = {}
+    clocks = []
     with open(a.log, "rb") as f:
         for rec in read_records(f):
             stats.setdefault(rec.topic, []).append(rec.log_time_ns)
             schemas[rec.topic] = rec.schema
+            if rec.schema == "tb.RunEvent":
+                try:
+                    ev = decode(rec.data)
+                except DecodeError:
+                    continue
+                if ev.kind == "clock":
+                    clocks.append((rec.topic.rsplit("/", 1)[-1], parse_detail(ev.detail)))
     table = Table(title=str(a.log))
     for h in ("channel", "schema", "count", "rate [Hz]", "duration [s]", "max gap [s]"):
         table.add_column(h)
@@ -143,6 +153,13 @@ def cmd_info(a: argparse.Namespace) -> int:
     Console().print(table)
     if t_all:
         print(f"{len(t_all)} messages, {(max(t_all) - min(t_all)) * 1e-9:.1f} s")
+    if clocks:
+        ct = Table(title="clock offsets measured at start (reference minus node)")
+        for h in ("node", "reference", "offset [ms]", "± [ms]"):
+            ct.add_column(h)
+        for node, c in sorted(clocks, key=lambda x: x[0]):
+            ct.add_row(node, c.reference, f"{c.offset_ns * 1e-6:+.3f}", f"{c.rtt_ns * 0.5e-6:.3f}")
+        Console().print(ct)
     return 0
 
 

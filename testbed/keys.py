@@ -79,6 +79,11 @@ def alive(run: str, node: str) -> str:
     return f"{run_prefix(run)}/alive/{_check(node, 'node name')}"
 
 
+def clock(router: str) -> str:
+    """A router's wall clock (a queryable; not per run: a clock belongs to a host)."""
+    return f"{ROOT}/clock/{_check(router, 'router name')}"
+
+
 def everything(run: str) -> str:
     return f"{run_prefix(run)}/**"
 
@@ -99,6 +104,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/admin/set", "ParamUpdate", "testbed inject --set", "every node"),
     ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
     ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),
+    ("tb/clock/<router>", "Heartbeat (query reply)", "every router", "every node, at start"),
 ]
 
 

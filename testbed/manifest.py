@@ -13,8 +13,9 @@ enforce :func:`testbed.security.access_control`.
 
 Clocks: latency figures across hosts use each message's ``stamp_ns`` (the
 sender's wall clock) against the receiver's wall clock, so the hosts must be
-NTP/PTP-synchronised; in the namespace tests all hosts share one kernel
-clock. The launcher passes one ``--epoch-ns`` to every host so scheduled
+NTP/PTP-synchronised; every node measures and records its offset to the
+routers' clocks at start (:mod:`testbed.clocks`). In the namespace tests all
+hosts share one kernel clock. The launcher passes one ``--epoch-ns`` to every host so scheduled
 outages line up.
 """
 

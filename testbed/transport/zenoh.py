@@ -28,10 +28,11 @@ from typing import Any
 import zenoh
 
 from testbed import keys
+from testbed.clocks import ClockOffset, offset_from_samples
 from testbed.codec import DecodeError, decode, encode
 from testbed.config import ConfigError, parse_value
 from testbed.impair import LinkTable, profile_from_dict
-from testbed.messages import ImpairmentUpdate, LinkStats, ParamUpdate, RunEvent
+from testbed.messages import Heartbeat, ImpairmentUpdate, LinkStats, ParamUpdate, RunEvent
 from testbed.node import Node, Out
 
 log = logging.getLogger(__name__)
@@ -247,6 +248,10 @@ class ZenohRunner:
             signal.signal(signal.SIGTERM, self.request_stop)
         sys.setswitchinterval(0.0005)  # cuts GIL hand-off delay for callbacks
         self._declare()
+        ev_key = keys.events(self.run_id, self.node.name)
+        for off in measure_clock_offsets(self.session):  # recorded, so logs can be corrected
+            self._put([(ev_key, RunEvent(time.time_ns(), self.node.next_seq(ev_key), "clock",
+                                         off.detail()))])
         now = self.clock()
         timers: list[tuple[int, int, Any]] = []
         for i, t in enumerate(self.node.timers()):
@@ -326,18 +331,51 @@ class Router:
 
     def __init__(self, listen: tuple[str, ...], config: str | None = None, *,
                  connect: tuple[str, ...] = (), certs: str | None = None,
-                 identity: str | None = None, acl: str | None = None) -> None:
+                 identity: str | None = None, acl: str | None = None,
+                 name: str | None = None, clock: Callable[[], int] = time.time_ns) -> None:
         self.args = ZenohArgs(mode="router", listen=listen, connect=connect, config=config,
                               certs=certs, identity=identity, acl=acl)
+        self.name = name or identity or "router"  # answers on keys.clock(name)
+        self.clock = clock
         self.session: zenoh.Session | None = None
+        self._seq = 0
+
+    def _on_clock(self, query: zenoh.Query) -> None:
+        self._seq += 1
+        query.reply(keys.clock(self.name), encode(Heartbeat(self.clock(), self._seq, self.name)))
 
     def __enter__(self) -> zenoh.Session:
         self.session = zenoh.open(make_config(self.args))
+        self._clock_q = self.session.declare_queryable(keys.clock(self.name), self._on_clock)
         return self.session
 
     def __exit__(self, *exc: object) -> None:
         if self.session is not None:
+            self._clock_q.undeclare()
             self.session.close()
+
+
+def measure_clock_offsets(session: zenoh.Session, samples: int = 8,
+                          timeout_s: float = 0.5) -> list[ClockOffset]:
+    """This process's offset to every router's clock (none without routers)."""
+    exchanges: dict[str, list[tuple[int, int, int]]] = {}
+    for _ in range(samples):
+        t0 = time.time_ns()
+        for reply in session.get(f"{keys.ROOT}/clock/*", timeout=timeout_s,
+                                 target=zenoh.QueryTarget.ALL,
+                                 consolidation=zenoh.ConsolidationMode.NONE):
+            t2 = time.time_ns()
+            if reply.ok is None:
+                continue
+            try:
+                hb = decode(reply.ok.payload.to_bytes())
+            except DecodeError:
+                continue
+            if isinstance(hb, Heartbeat):
+                exchanges.setdefault(hb.node, []).append((t0, hb.stamp_ns, t2))
+        if not exchanges:
+            return []  # nobody answers: peer-to-peer, no reference clock
+    return [offset_from_samples(ref, ex) for ref, ex in sorted(exchanges.items())]
 
 
 class Subscriber:

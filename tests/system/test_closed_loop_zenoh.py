@@ -8,6 +8,7 @@ import pytest
 
 from testbed import keys
 from testbed.analysis import series_from_truth, truths_from_log
+from testbed.clocks import parse_detail
 from testbed.codec import decode, encode
 from testbed.launch import ZenohSystem, run_zenoh_trial
 from testbed.mcaplog import read_messages, read_metadata
@@ -49,15 +50,21 @@ def test_recording_has_every_node_and_the_run_metadata(trial):
     assert md["runtime"] == "zenoh" and "host" in md and md["seed"] == "2"
     topics = {}
     events = []
+    clocks = {}
     for rec, msg in read_messages(io.BytesIO(data)):
         topics[rec.topic] = topics.get(rec.topic, 0) + 1
         if isinstance(msg, RunEvent):
             events.append((msg.kind, msg.detail))
+            if msg.kind == "clock":
+                clocks[rec.topic.rsplit("/", 1)[-1]] = parse_detail(msg.detail)
     run = "paper-t1"
     for k in [keys.truth(run), keys.status(run), keys.cmd(run, 1), keys.force(run, 2),
               keys.tracked(run, "box"), keys.wheels(run, 1), keys.plate(run, 2)]:
         assert topics.get(k, 0) > 10, k
     assert ("trial", "start") in events
+    # every node measured its clock against the router's (one kernel clock here: ~0)
+    assert set(clocks) >= {"plant", "tracker", "controller", "robot_1", "robot_2"}, clocks
+    assert all(abs(c.offset_ns) <= c.rtt_ns // 2 + 1 for c in clocks.values())
     assert any(kind == "process" and "controller up" in d for kind, d in events)
     # every message published was recorded: count per key == the publisher's own counter
     seqs = {}

@@ -22,7 +22,7 @@ def concrete(template: str) -> str:
 
 def test_every_key_of_the_key_table_has_exactly_its_publishers():
     for key_t, message, publisher, _ in keys.KEY_TABLE:
-        if message == "liveliness token":  # not a put: its own rule, checked below
+        if message == "liveliness token" or "query reply" in message:  # not puts
             continue
         key = concrete(key_t)
         allowed = {i for i in IDS if may_put(i, key)}
