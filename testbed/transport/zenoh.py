@@ -1,13 +1,13 @@
-"""The Zenoh driver: one node per OS process, wall clock, one event loop.
+"""The Zenoh driver: one node per OS process, wall clock, one node lock.
 
 This is the only module of the project that imports ``zenoh``.
 
-Zenoh callbacks run on Zenoh's threads; they only stamp the arrival time and
-hand the sample to a queue. The main thread owns the node: it applies the
-link impairment (the same :class:`~testbed.impair.LinkTable` as the
-simulation driver), holds delayed messages in a heap, fires timers, and
-publishes what the node returns. The sender's node name travels in the
-Zenoh attachment so the receiver can pick the directed link.
+A Zenoh callback stamps the arrival time and, holding the runner's lock,
+applies the link impairment (the same :class:`~testbed.impair.LinkTable` as
+the simulation driver) and delivers at once what is due; delayed messages
+wait in a heap. The main thread fires timers and due deliveries under the
+same lock, so the node sees one event at a time. The sender's node name
+travels in the Zenoh attachment so the receiver can pick the directed link.
 """
 
 from __future__ import annotations
@@ -122,7 +122,15 @@ class _Inbox:
 
 
 class ZenohRunner:
-    """Runs one node under Zenoh until :meth:`request_stop` or a signal."""
+    """Runs one node under Zenoh until :meth:`request_stop` or a signal.
+
+    A sample is handled on the Zenoh thread that delivers it, under the
+    runner's lock: link impairment, then (if no delay is due) decode and the
+    node's ``on_message`` right there. Handing samples to another thread cost
+    ~0.1 ms of wake-up per message; node handlers only store and return, so
+    the callbacks stay short. The main thread owns time: timers, delayed
+    deliveries (a heap) and link statistics, under the same lock.
+    """
 
     STATS_PERIOD_NS = 1_000_000_000
 
@@ -134,20 +142,27 @@ class ZenohRunner:
         self.run_id = run_id
         self.clock = clock
         self._stop = threading.Event()
-        self._inbox = _Inbox()
+        self._wake = threading.Event()  # an earlier delayed delivery, or stop
+        # the node, the links, the heap, the publishers; re-entrant in case Zenoh calls
+        # back on the declaring thread (liveliness history)
+        self._lock = threading.RLock()
+        self._live = False  # samples are handled between on_start and on_stop
+        self._stopped = False
+        self._backlog: list[tuple[Callable[..., None], tuple[Any, ...]]] = []  # before on_start
+        self._deadline_ns = 0
         self._pending: list[tuple[int, int, str, bytes]] = []
         self._counter = 0
         self._publishers: dict[str, Any] = {}
         self._attachment = node.name.encode()
         self._declared: list[Any] = []
-        self._peer_events: queue.SimpleQueue[tuple[str, bool]] = queue.SimpleQueue()
         self.messages_in = 0
         self.messages_out = 0
 
     def request_stop(self, *_: Any) -> None:
         self._stop.set()
+        self._wake.set()
 
-    # -- I/O -----------------------------------------------------------
+    # -- I/O (under the lock) -------------------------------------------
     def _put(self, outs: list[Out] | None) -> None:
         if not outs:
             return
@@ -163,18 +178,46 @@ class ZenohRunner:
 
     def _declare(self) -> None:
         for pattern in self.node.subscriptions():
-            self._declared.append(self.session.declare_subscriber(pattern, self._inbox.callback))
+            self._declared.append(self.session.declare_subscriber(pattern, self._on_sample))
         for admin in (keys.impair(self.run_id), keys.admin_set(self.run_id)):
-            self._declared.append(self.session.declare_subscriber(admin, self._inbox.callback))
+            self._declared.append(self.session.declare_subscriber(admin, self._on_sample))
         self._declared.append(
             self.session.liveliness().declare_token(keys.alive(self.run_id, self.node.name)))
         for peer in self.node.watched_peers():
             self._declared.append(self.session.liveliness().declare_subscriber(
                 keys.alive(self.run_id, peer), self._on_liveliness, history=True))
 
+    # -- Zenoh's threads ------------------------------------------------------
+    def _on_sample(self, sample: zenoh.Sample) -> None:
+        arrival = time.time_ns()
+        att = sample.attachment
+        sender = att.to_bytes().decode("utf-8", "replace") if att is not None else "?"
+        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        with self._lock:
+            if not self._live:
+                if not self._stopped:
+                    self._backlog.append((self._take, (arrival, key, payload, sender)))
+                return
+            self._take(arrival, key, payload, sender)
+
+    def _take(self, arrival: int, key: str, payload: bytes, sender: str) -> None:
+        self._arrive(arrival, key, payload, sender)
+        self._deliver_due(self.clock())
+        if self._pending and self._pending[0][0] < self._deadline_ns:
+            self._wake.set()  # the main thread sleeps past this delivery
+
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         peer = str(sample.key_expr).rsplit("/", 1)[-1]
-        self._peer_events.put((peer, sample.kind == zenoh.SampleKind.PUT))
+        alive = sample.kind == zenoh.SampleKind.PUT
+        with self._lock:
+            if not self._live:
+                if not self._stopped:
+                    self._backlog.append((self._peer, (peer, alive)))
+                return
+            self._peer(peer, alive)
+
+    def _peer(self, peer: str, alive: bool) -> None:
+        self._put(self.node.on_peer(peer, alive, self.clock()))
 
     def _apply_update(self, payload: bytes) -> None:
         try:
@@ -242,66 +285,63 @@ class ZenohRunner:
         self.messages_in += 1
         self._put(self.node.on_message(key, msg, now_ns))
 
+    def _deliver_due(self, now: int) -> None:
+        while self._pending and self._pending[0][0] <= now:
+            _, _, key, data = heapq.heappop(self._pending)
+            self._deliver(key, data, now)
+
     def run(self, install_signals: bool = True) -> None:
         if install_signals and threading.current_thread() is threading.main_thread():
             signal.signal(signal.SIGINT, self.request_stop)
             signal.signal(signal.SIGTERM, self.request_stop)
-        sys.setswitchinterval(0.0005)  # cuts GIL hand-off delay for callbacks
-        self._declare()
-        ev_key = keys.events(self.run_id, self.node.name)
-        for off in measure_clock_offsets(self.session):  # recorded, so logs can be corrected
-            self._put([(ev_key, RunEvent(time.time_ns(), self.node.next_seq(ev_key), "clock",
-                                         off.detail()))])
-        now = self.clock()
+        sys.setswitchinterval(0.0005)  # cuts GIL hand-off delay between Zenoh's threads
+        offsets = measure_clock_offsets(self.session)  # recorded, so logs can be corrected
         timers: list[tuple[int, int, Any]] = []
-        for i, t in enumerate(self.node.timers()):
-            heapq.heappush(timers, (now + t.phase_ns, i, t))
-        next_stats = now + self.STATS_PERIOD_NS
-        self._put(self.node.on_start(now))
-        inbox = self._inbox.q
+        with self._lock:
+            self._declare()
+            ev_key = keys.events(self.run_id, self.node.name)
+            for off in offsets:
+                self._put([(ev_key, RunEvent(time.time_ns(), self.node.next_seq(ev_key), "clock",
+                                             off.detail()))])
+            now = self.clock()
+            for i, t in enumerate(self.node.timers()):
+                heapq.heappush(timers, (now + t.phase_ns, i, t))
+            next_stats = now + self.STATS_PERIOD_NS
+            self._put(self.node.on_start(now))
+            self._live = True
+            for fn, args in self._backlog:  # what arrived while declaring, in order
+                fn(*args)
+            self._backlog.clear()
         try:
             while not self._stop.is_set():
-                now = self.clock()
-                while not self._peer_events.empty():
-                    peer, alive = self._peer_events.get_nowait()
-                    self._put(self.node.on_peer(peer, alive, now))
-                while timers and timers[0][0] <= now:
-                    due, i, t = heapq.heappop(timers)
-                    # a late loop catches up tick by tick (no tick is skipped), but each
-                    # tick sees the real time: stamps say when content was computed
-                    heapq.heappush(timers, (due + t.period_ns, i, t))
-                    self._put(self.node.on_timer(t.name, max(due, self.clock())))
-                while self._pending and self._pending[0][0] <= now:
-                    _, _, key, data = heapq.heappop(self._pending)
-                    self._deliver(key, data, now)
-                if now >= next_stats:
-                    next_stats += self.STATS_PERIOD_NS
-                    if self.links.links:
-                        self._put(self._stats(now))
-                deadline = min(timers[0][0] if timers else now + 50_000_000,
-                               self._pending[0][0] if self._pending else now + 50_000_000,
-                               now + 50_000_000)
-                timeout = max(0.0, (deadline - self.clock()) * 1e-9)
-                try:
-                    item = inbox.get(timeout=timeout) if timeout > 0 else inbox.get_nowait()
-                except queue.Empty:
-                    continue
-                self._arrive(*item)
-                while True:  # drain what else arrived without waiting
-                    try:
-                        self._arrive(*inbox.get_nowait())
-                    except queue.Empty:
-                        break
-                now = self.clock()
-                while self._pending and self._pending[0][0] <= now:
-                    _, _, key, data = heapq.heappop(self._pending)
-                    self._deliver(key, data, now)
+                with self._lock:
+                    now = self.clock()
+                    while timers and timers[0][0] <= now:
+                        due, i, t = heapq.heappop(timers)
+                        # a late loop catches up tick by tick (no tick is skipped), but each
+                        # tick sees the real time: stamps say when content was computed
+                        heapq.heappush(timers, (due + t.period_ns, i, t))
+                        self._put(self.node.on_timer(t.name, max(due, self.clock())))
+                    self._deliver_due(self.clock())
+                    if now >= next_stats:
+                        next_stats += self.STATS_PERIOD_NS
+                        if self.links.links:
+                            self._put(self._stats(now))
+                    self._deadline_ns = min(timers[0][0] if timers else now + 50_000_000,
+                                            self._pending[0][0] if self._pending else now + 50_000_000,
+                                            now + 50_000_000)
+                    self._wake.clear()
+                    timeout = (self._deadline_ns - self.clock()) * 1e-9
+                if timeout > 0:
+                    self._wake.wait(timeout)
         finally:
-            try:
-                self._put(self.node.on_stop(self.clock()))
-            except Exception:  # never block shutdown on a final publish
-                log.exception("%s: on_stop failed", self.node.name)
-            for d in self._declared:
+            with self._lock:
+                self._live, self._stopped = False, True  # callbacks from here return at once
+                try:
+                    self._put(self.node.on_stop(self.clock()))
+                except Exception:  # never block shutdown on a final publish
+                    log.exception("%s: on_stop failed", self.node.name)
+            for d in self._declared:  # outside the lock: undeclaring waits for callbacks
                 try:
                     d.undeclare()
                 except Exception:
