@@ -42,6 +42,8 @@ class HostConfig:
     address: str
     nodes: tuple[str, ...] = ()
     router_port: int = 0  # > 0: a router listens on tcp/<address>:<port>
+    connect: tuple[str, ...] = ()  # this host's routers to use (default: every router)
+    listen: tuple[str, ...] = ()  # more endpoints for this host's router (e.g. tcp/0.0.0.0:7447)
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,6 +73,13 @@ class Manifest:
         return ids
 
     def __post_init__(self) -> None:
+        proto = "tls/" if self.secure else "tcp/"
+        for name, h in self.hosts.items():
+            for i, e in enumerate((*h.connect, *h.listen)):
+                if not e.startswith(proto):
+                    what = "connect" if i < len(h.connect) else "listen"
+                    raise ConfigError(f"hosts.{name}.{what}: {e!r}: expected {proto}ADDRESS:PORT "
+                                      f"({'secure' if self.secure else 'plain'} manifest)")
         if not self.routers():
             raise ConfigError("hosts: expected at least one host with router_port > 0")
         seen: dict[str, str] = {}
@@ -89,10 +98,12 @@ def load_manifest(path: str | Path) -> Manifest:
     return build(Manifest, data)
 
 
-def _node_argv(m: Manifest, name: str, run_id: str, epoch_ns: int, out_dir: Path) -> list[str]:
+def _node_argv(m: Manifest, host: str, name: str, run_id: str, epoch_ns: int,
+               out_dir: Path) -> list[str]:
     from testbed.nodes import module_for
 
-    common = ["--mode", "client", *sum((["--connect", e] for e in m.routers()), []),
+    routers = m.hosts[host].connect or tuple(m.routers())
+    common = ["--mode", "client", *sum((["--connect", e] for e in routers), []),
               *_zenoh_flags(m, name)]
     sets = sum((["--set", s] for s in m.set), [])
     if name == "recorder":
@@ -155,6 +166,7 @@ def up_host(m: Manifest, host: str, epoch_ns: int | None = None,
     if h.router_port:
         me = f"{'tls' if m.secure else 'tcp'}/{h.address}:{h.router_port}"
         argv = [sys.executable, "-m", "testbed.cli", "router", "--listen", me,
+                *sum((["--listen", e] for e in h.listen), []),
                 *sum((["--connect", e] for e in m.routers() if e != me), []),
                 *_zenoh_flags(m, ROUTER_PREFIX + host)]
         if m.secure:
@@ -162,7 +174,7 @@ def up_host(m: Manifest, host: str, epoch_ns: int | None = None,
         procs.append(spawn("router", argv, out_dir))
         time.sleep(1.0)
     for n in h.nodes:
-        procs.append(spawn(n, _node_argv(m, n, sc.run.run_id, epoch, out_dir), out_dir))
+        procs.append(spawn(n, _node_argv(m, host, n, sc.run.run_id, epoch, out_dir), out_dir))
     died: set[str] = set()
     try:
         while not stop.wait(0.2):

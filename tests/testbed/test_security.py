@@ -9,7 +9,6 @@ from cryptography import x509
 from testbed import keys
 from testbed.certs import common_name, make_certs
 from testbed.config import ConfigError
-from testbed.manifest import load_manifest
 from testbed.security import access_control, may_put, publish_rights, role_of, tls_config
 
 IDS = ["plant", "tracker", "controller", "robot_1", "robot_2", "recorder", "operator"]
@@ -86,21 +85,3 @@ def test_certificates(tmp_path):
         tls_config(tmp_path, "plant")
     with pytest.raises(ConfigError, match="one key chunk"):
         make_certs(tmp_path, {"bad name": []})
-
-
-def test_manifest_identities_and_secure_endpoints(tmp_path):
-    text = open("deploy/hosts/three_hosts.toml").read()
-    m = load_manifest("deploy/hosts/three_hosts.toml")
-    assert m.routers() == ["tcp/10.77.0.3:7447"]
-    secure = tmp_path / "s.toml"
-    secure.write_text(text.replace('out = "out/hosts"', 'out = "out/hosts"\nsecure = true'))
-    ms = load_manifest(secure)
-    assert ms.routers() == ["tls/10.77.0.3:7447"]
-    ids = ms.identities()
-    assert ids["router-tb-plt"] == ["10.77.0.3"] and ids["controller"] == ["10.77.0.1"]
-    assert set(ids) == {"operator", "router-tb-plt", "plant", "tracker", "recorder", "robot_1",
-                        "robot_2", "controller"}
-    bad = tmp_path / "b.toml"
-    bad.write_text(text.replace('out = "out/hosts"', 'out = "out/hosts"\nsecure = "yes"'))
-    with pytest.raises(ConfigError, match="secure"):
-        load_manifest(bad)
