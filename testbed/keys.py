@@ -75,6 +75,10 @@ def link_stats(run: str, node: str) -> str:
     return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/links"
 
 
+def decisions(run: str, node: str) -> str:
+    return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/decisions"
+
+
 def alive(run: str, node: str) -> str:
     return f"{run_prefix(run)}/alive/{_check(node, 'node name')}"
 
@@ -103,6 +107,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/admin/impair", "ImpairmentUpdate", "testbed inject", "every node"),
     ("tb/<run>/admin/set", "ParamUpdate", "testbed inject --set", "every node"),
     ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
+    ("tb/<run>/admin/<node>/decisions", "LinkDecisions", "every node", "recorder"),
     ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),
     ("tb/clock/<router>", "Heartbeat (query reply)", "every router", "every node, at start"),
 ]

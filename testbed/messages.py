@@ -196,6 +196,20 @@ class LinkDecision:
 
 
 @dataclass(frozen=True, slots=True)
+class LinkDecisions:
+    """Zenoh runtime, node -> recorder: the node's link decisions since its last batch.
+
+    The recorder unpacks them into the per-link channels the simulation
+    driver writes, so logs of both runtimes say what each node received.
+    """
+
+    stamp_ns: int
+    seq: int
+    node: str
+    decisions: tuple[LinkDecision, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class ImpairmentUpdate:
     """Admin -> nodes: replace the profile of links matching the patterns.
 
@@ -251,8 +265,9 @@ MESSAGE_TYPES: dict[str, tuple[type, int]] = {
     "tb.Heartbeat": (Heartbeat, 1),
     "tb.LinkStats": (LinkStats, 1),
     "tb.LinkDecision": (LinkDecision, 1),
+    "tb.LinkDecisions": (LinkDecisions, 1),
     "tb.ImpairmentUpdate": (ImpairmentUpdate, 1),
     "tb.RunEvent": (RunEvent, 1),
     "tb.ParamUpdate": (ParamUpdate, 1),
 }
-NESTED_TYPES: tuple[type, ...] = (BodyState,)
+NESTED_TYPES: tuple[type, ...] = (BodyState, LinkDecision)

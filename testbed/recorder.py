@@ -20,8 +20,9 @@ from importlib import metadata as importlib_metadata
 from typing import Any
 
 from testbed import keys
-from testbed.codec import DecodeError, decode, schema_name
+from testbed.codec import DecodeError, decode, encode, schema_name
 from testbed.mcaplog import McapLog
+from testbed.messages import LinkDecisions
 
 log = logging.getLogger("recorder")
 
@@ -50,6 +51,17 @@ def _git_revision() -> str:
                               text=True, timeout=5).stdout.strip() or "unknown"
     except (OSError, subprocess.SubprocessError):
         return "unknown"
+
+
+def _write(mlog: McapLog, prefix: str, key: str, payload: bytes, t_ns: int, sender: str) -> None:
+    """One sample into the log; a node's decision batch into per-link channels."""
+    msg = decode(payload)
+    if isinstance(msg, LinkDecisions):  # as the simulation driver writes them
+        for d in msg.decisions:
+            mlog.write(f"{prefix}/link/{d.link}", encode(d), "tb.LinkDecision", d.stamp_ns,
+                       d.stamp_ns, d.seq, msg.node)
+        return
+    mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq, sender)
 
 
 def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
@@ -90,9 +102,7 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
                                    "recorder")
                     else:
                         try:
-                            msg = decode(payload)
-                            mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq,
-                                       extra)
+                            _write(mlog, prefix, key, payload, t_ns, extra)
                         except DecodeError as exc:
                             malformed += 1
                             if malformed <= 10:
@@ -112,9 +122,7 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
                     break
                 if payload is not None:
                     try:
-                        msg = decode(payload)
-                        mlog.write(key, payload, schema_name(msg), t_ns, msg.stamp_ns, msg.seq,
-                                   extra)
+                        _write(mlog, prefix, key, payload, t_ns, extra)
                     except DecodeError:
                         pass
             mlog.close()

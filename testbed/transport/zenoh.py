@@ -32,7 +32,15 @@ from testbed.clocks import ClockOffset, offset_from_samples
 from testbed.codec import DecodeError, decode, encode
 from testbed.config import ConfigError, parse_value
 from testbed.impair import LinkTable, profile_from_dict
-from testbed.messages import Heartbeat, ImpairmentUpdate, LinkStats, ParamUpdate, RunEvent
+from testbed.messages import (
+    Heartbeat,
+    ImpairmentUpdate,
+    LinkDecision,
+    LinkDecisions,
+    LinkStats,
+    ParamUpdate,
+    RunEvent,
+)
 from testbed.node import Node, Out
 
 log = logging.getLogger(__name__)
@@ -133,6 +141,7 @@ class ZenohRunner:
     """
 
     STATS_PERIOD_NS = 1_000_000_000
+    DECISIONS_PERIOD_NS = 100_000_000
 
     def __init__(self, node: Node, session: zenoh.Session, links: LinkTable, run_id: str,
                  clock: Callable[[], int] = time.time_ns) -> None:
@@ -150,8 +159,15 @@ class ZenohRunner:
         self._stopped = False
         self._backlog: list[tuple[Callable[..., None], tuple[Any, ...]]] = []  # before on_start
         self._deadline_ns = 0
-        self._pending: list[tuple[int, int, str, bytes]] = []
+        self._pending: list[tuple[int, int, str, bytes, Any]] = []  # (at, n, key, data, msg)
         self._counter = 0
+        # every link decision, sent in batches (the recorder unpacks them per link)
+        self._decisions: list[LinkDecision] = []
+        self._decision_seq: dict[str, int] = {}
+        self._cur_seq = -1
+        links.hook = self._on_decision
+        for lk in links.links.values():
+            lk.hook = self._on_decision
         self._publishers: dict[str, Any] = {}
         self._attachment = node.name.encode()
         self._declared: list[Any] = []
@@ -271,24 +287,45 @@ class ZenohRunner:
         if key == keys.admin_set(self.run_id):
             self._apply_param(payload)
             return
+        try:  # decoded once, here, so that decisions name the message's seq
+            msg: Any = decode(payload)
+            self._cur_seq = int(getattr(msg, "seq", -1))
+        except DecodeError:
+            msg, self._cur_seq = None, -1  # counted when its delivery is due
         link = self.links.link(sender, self.node.name, key)
         for at_ns, data in link.submit(arrival_ns, key, payload):
             self._counter += 1
-            heapq.heappush(self._pending, (at_ns, self._counter, key, data))
+            heapq.heappush(self._pending, (at_ns, self._counter, key, data,
+                                           msg if data is payload else None))
 
-    def _deliver(self, key: str, data: bytes, now_ns: int) -> None:
-        try:
-            msg = decode(data)
-        except DecodeError as exc:
-            self.node.note_decode_error(key, exc)
-            return
+    def _on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None:
+        n = self._decision_seq.get(link, 0)
+        self._decision_seq[link] = n + 1
+        self._decisions.append(LinkDecision(now_ns, n, link, key, self._cur_seq, action,
+                                            delay_s, -1))
+
+    def _flush_decisions(self, now_ns: int) -> None:
+        if self._decisions:
+            key = keys.decisions(self.run_id, self.node.name)
+            batch = LinkDecisions(now_ns, self.node.next_seq(key), self.node.name,
+                                  tuple(self._decisions))
+            self._decisions = []
+            self._put([(key, batch)])
+
+    def _deliver(self, key: str, data: bytes, msg: Any, now_ns: int) -> None:
+        if msg is None:  # a corrupted copy, or a payload that did not decode
+            try:
+                msg = decode(data)
+            except DecodeError as exc:
+                self.node.note_decode_error(key, exc)
+                return
         self.messages_in += 1
         self._put(self.node.on_message(key, msg, now_ns))
 
     def _deliver_due(self, now: int) -> None:
         while self._pending and self._pending[0][0] <= now:
-            _, _, key, data = heapq.heappop(self._pending)
-            self._deliver(key, data, now)
+            _, _, key, data, msg = heapq.heappop(self._pending)
+            self._deliver(key, data, msg, now)
 
     def run(self, install_signals: bool = True) -> None:
         if install_signals and threading.current_thread() is threading.main_thread():
@@ -307,6 +344,7 @@ class ZenohRunner:
             for i, t in enumerate(self.node.timers()):
                 heapq.heappush(timers, (now + t.phase_ns, i, t))
             next_stats = now + self.STATS_PERIOD_NS
+            next_decisions = now + self.DECISIONS_PERIOD_NS
             self._put(self.node.on_start(now))
             self._live = True
             for fn, args in self._backlog:  # what arrived while declaring, in order
@@ -327,9 +365,12 @@ class ZenohRunner:
                         next_stats += self.STATS_PERIOD_NS
                         if self.links.links:
                             self._put(self._stats(now))
-                    self._deadline_ns = min(timers[0][0] if timers else now + 50_000_000,
-                                            self._pending[0][0] if self._pending else now + 50_000_000,
-                                            now + 50_000_000)
+                    if now >= next_decisions:
+                        next_decisions = now + self.DECISIONS_PERIOD_NS
+                        self._flush_decisions(now)
+                    self._deadline_ns = min(timers[0][0] if timers else next_decisions,
+                                            self._pending[0][0] if self._pending else next_decisions,
+                                            next_decisions)
                     self._wake.clear()
                     timeout = (self._deadline_ns - self.clock()) * 1e-9
                 if timeout > 0:
@@ -339,6 +380,7 @@ class ZenohRunner:
                 self._live, self._stopped = False, True  # callbacks from here return at once
                 try:
                     self._put(self.node.on_stop(self.clock()))
+                    self._flush_decisions(self.clock())
                 except Exception:  # never block shutdown on a final publish
                     log.exception("%s: on_stop failed", self.node.name)
             for d in self._declared:  # outside the lock: undeclaring waits for callbacks

@@ -73,6 +73,18 @@ def test_recording_has_every_node_and_the_run_metadata(trial):
             seqs.setdefault(rec.topic, []).append(msg.seq)
     for topic, s in seqs.items():
         assert sorted(s) == list(range(max(s) + 1)), topic
+    # every impairment decision of every node, per link, as the simulation driver logs them
+    cmd_seqs = {m.seq for r, m in read_messages(io.BytesIO(data)) if r.topic == keys.cmd(run, 1)}
+    dec = [m for r, m in read_messages(io.BytesIO(data))
+           if r.topic == f"tb/{run}/link/controller->robot_1"]
+    assert len(dec) > 100
+    delivered = [d for d in dec if d.action == "delivered"]
+    lost = [d for d in dec if d.action == "dropped_loss"]
+    assert {d.msg_seq for d in dec} <= cmd_seqs and all(d.key == keys.cmd(run, 1) for d in dec)
+    assert 0 < len(lost) < 0.06 * len(dec)  # radio: 2 % loss
+    delays = np.array([d.delay_s for d in delivered])
+    assert abs(delays.mean() - 0.04) < 0.004 and 0.007 < delays.std() < 0.013  # 40 +- 10 ms
+    assert any(r.topic == f"tb/{run}/link/plant->robot_2" for r, _ in read_messages(io.BytesIO(data)))
 
 
 def test_watchdog_stops_a_robot_when_commands_stop(tmp_path):
