@@ -16,11 +16,14 @@ import signal
 import sys
 import threading
 import time
+from dataclasses import dataclass
 from importlib import metadata as importlib_metadata
+from pathlib import Path
 from typing import Any
 
 from testbed import keys
 from testbed.codec import DecodeError, decode, encode, schema_name
+from testbed.keys import keyexpr_matches
 from testbed.mcaplog import McapLog
 from testbed.messages import LinkDecisions
 
@@ -53,6 +56,52 @@ def _git_revision() -> str:
         return "unknown"
 
 
+@dataclass(frozen=True, slots=True)
+class RecordOptions:
+    """What to keep and where: rosbag2's record filters, duration and splitting."""
+
+    topics: tuple[str, ...] = ()  # key expressions to record (default: the whole run)
+    exclude: tuple[str, ...] = ()  # key expressions to leave out
+    duration_s: float = 0.0  # stop after this long (0: until stopped)
+    split_s: float = 0.0  # start a new file after this long (0: one file)
+    split_mb: float = 0.0  # ... or once a file holds this many megabytes
+
+
+class _Files:
+    """The log being written, rolled over into numbered files when splitting."""
+
+    def __init__(self, out_path: str, md: dict[str, str], o: RecordOptions) -> None:
+        self.out, self.md, self.o = Path(out_path), md, o
+        self.split = o.split_s > 0 or o.split_mb > 0
+        self.paths: list[str] = []
+        self._f: Any = None
+        self._open()
+
+    def _open(self) -> None:
+        seq = self.log._seq if self._f else {}  # event numbering continues across files
+        path = self.out.with_name(f"{self.out.stem}_{len(self.paths):03d}{self.out.suffix}") \
+            if self.split else self.out
+        self._f = open(path, "wb")
+        self.log = McapLog(self._f, {**self.md, "split_index": str(len(self.paths))}
+                           if self.split else self.md)
+        self.log._seq = dict(seq)
+        self.paths.append(str(path))
+        self._opened = time.monotonic()
+
+    def roll_if_due(self) -> None:
+        o = self.o
+        if not self.split:
+            return
+        if (o.split_s > 0 and time.monotonic() - self._opened >= o.split_s) or \
+                (o.split_mb > 0 and self._f.tell() >= o.split_mb * 1e6):
+            self.close()
+            self._open()
+
+    def close(self) -> None:
+        self.log.close()
+        self._f.close()
+
+
 def _write(mlog: McapLog, prefix: str, key: str, payload: bytes, t_ns: int, sender: str) -> None:
     """One sample into the log; a node's decision batch into per-link channels."""
     msg = decode(payload)
@@ -65,8 +114,9 @@ def _write(mlog: McapLog, prefix: str, key: str, payload: bytes, t_ns: int, send
 
 
 def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
-           stop: threading.Event, flush_s: float = 1.0) -> McapLog:
-    """Record until ``stop`` is set; returns the (closed) log for its counters."""
+           stop: threading.Event, flush_s: float = 1.0,
+           o: RecordOptions = RecordOptions()) -> list[str]:
+    """Record until ``stop`` is set (or ``o.duration_s`` passed); returns the files written."""
     import queue
 
     import zenoh
@@ -81,52 +131,56 @@ def record(session: Any, run_id: str, out_path: str, md: dict[str, str],
     def on_alive(sample: Any) -> None:
         q.put((time.time_ns(), str(sample.key_expr), None, sample.kind == zenoh.SampleKind.PUT))
 
+    def wanted(key: str) -> bool:
+        return not any(keyexpr_matches(p, key) for p in o.exclude)
+
     prefix = keys.run_prefix(run_id)
-    with open(out_path, "wb") as f:
-        mlog = McapLog(f, md)
-        sub = session.declare_subscriber(keys.everything(run_id), on_sample)
-        alive = session.liveliness().declare_subscriber(f"{prefix}/alive/*", on_alive, history=True)
-        token = session.liveliness().declare_token(keys.alive(run_id, "recorder"))
-        malformed = 0
-        next_flush = time.monotonic() + flush_s
-        try:
-            while not stop.is_set():
-                try:
-                    t_ns, key, payload, extra = q.get(timeout=0.05)
-                except queue.Empty:
-                    t_ns = 0
-                if t_ns:
-                    if payload is None:
-                        node = key.rsplit("/", 1)[-1]
-                        mlog.event(prefix, "process", f"{node} {'up' if extra else 'lost'}", t_ns,
-                                   "recorder")
-                    else:
-                        try:
-                            _write(mlog, prefix, key, payload, t_ns, extra)
-                        except DecodeError as exc:
-                            malformed += 1
-                            if malformed <= 10:
-                                log.warning("malformed sample on %s: %s", key, exc)
-                            mlog.event(prefix, "malformed", f"{key}: {exc}", t_ns, "recorder")
-                if time.monotonic() >= next_flush:
-                    mlog.flush()
-                    next_flush += flush_s
-        finally:
-            token.undeclare()
-            alive.undeclare()
+    files = _Files(out_path, md, o)
+    # Zenoh filters by --topics (nothing else crosses the network); --exclude here
+    subs = [session.declare_subscriber(p, on_sample) for p in (o.topics or (keys.everything(run_id),))]
+    alive = session.liveliness().declare_subscriber(f"{prefix}/alive/*", on_alive, history=True)
+    token = session.liveliness().declare_token(keys.alive(run_id, "recorder"))
+    malformed = 0
+    next_flush = time.monotonic() + flush_s
+    end = time.monotonic() + o.duration_s if o.duration_s > 0 else float("inf")
+
+    def take(t_ns: int, key: str, payload: bytes | None, extra: Any) -> None:
+        nonlocal malformed
+        if payload is None:
+            node = key.rsplit("/", 1)[-1]
+            files.log.event(prefix, "process", f"{node} {'up' if extra else 'lost'}", t_ns,
+                            "recorder")
+        elif wanted(key):
+            try:
+                _write(files.log, prefix, key, payload, t_ns, extra)
+            except DecodeError as exc:
+                malformed += 1
+                if malformed <= 10:
+                    log.warning("malformed sample on %s: %s", key, exc)
+                files.log.event(prefix, "malformed", f"{key}: {exc}", t_ns, "recorder")
+
+    try:
+        while not stop.is_set() and time.monotonic() < end:
+            try:
+                take(*q.get(timeout=0.05))
+            except queue.Empty:
+                pass
+            if time.monotonic() >= next_flush:
+                files.log.flush()
+                next_flush += flush_s
+                files.roll_if_due()
+    finally:
+        token.undeclare()
+        alive.undeclare()
+        for sub in subs:
             sub.undeclare()
-            while True:  # what already arrived is kept
-                try:
-                    t_ns, key, payload, extra = q.get_nowait()
-                except queue.Empty:
-                    break
-                if payload is not None:
-                    try:
-                        _write(mlog, prefix, key, payload, t_ns, extra)
-                    except DecodeError:
-                        pass
-            mlog.close()
-    return mlog
+        while True:  # what already arrived is kept
+            try:
+                take(*q.get_nowait())
+            except queue.Empty:
+                break
+        files.close()
+    return files.paths
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -139,8 +193,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--scenario", default=None, help="scenario file, stored in the metadata")
     p.add_argument("--set", dest="overrides", action="append", default=[])
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--topics", action="append", default=[], metavar="KEYEXPR",
+                   help="record only these key expressions (repeatable; default tb/<run>/**)")
+    p.add_argument("--exclude", action="append", default=[], metavar="KEYEXPR",
+                   help="leave these key expressions out (repeatable)")
+    p.add_argument("--duration", type=float, default=0.0, metavar="S", help="stop after S seconds")
+    p.add_argument("--split-duration", type=float, default=0.0, metavar="S",
+                   help="a new file every S seconds (OUT_000.mcap, OUT_001.mcap, ...)")
+    p.add_argument("--split-size", type=float, default=0.0, metavar="MB",
+                   help="a new file once one holds MB megabytes")
     add_zenoh_args(p)
     args = p.parse_args(argv)
+    for flag in ("duration", "split_duration", "split_size"):
+        if getattr(args, flag) < 0:
+            p.error(f"--{flag.replace('_', '-')}: expected a number >= 0")
     logging.basicConfig(level="WARNING", format="%(asctime)s recorder: %(message)s")
     text = ""
     if args.scenario:
@@ -149,8 +215,11 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
     with open_session(zenoh_args_from(args)) as session:
-        record(session, args.run, args.out, run_metadata(text, args.seed, args.overrides, "zenoh"),
-               stop)
+        paths = record(session, args.run, args.out,
+                       run_metadata(text, args.seed, args.overrides, "zenoh"), stop,
+                       o=RecordOptions(tuple(args.topics), tuple(args.exclude), args.duration,
+                                       args.split_duration, args.split_size))
+    print("recorded " + ", ".join(paths), flush=True)
     return 0
 
 
