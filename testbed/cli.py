@@ -142,7 +142,7 @@ def cmd_info(a: argparse.Namespace) -> int:
                     clocks.append((rec.topic.rsplit("/", 1)[-1], parse_detail(ev.detail)))
     table = Table(title=str(a.log))
     for h in ("channel", "schema", "count", "rate [Hz]", "duration [s]", "max gap [s]"):
-        table.add_column(h)
+        table.add_column(h, no_wrap=True, overflow="fold" if h == "channel" else "ellipsis")
     t_all = [t for ts in stats.values() for t in ts]
     for topic in sorted(stats):
         ts = sorted(stats[topic])
@@ -150,7 +150,8 @@ def cmd_info(a: argparse.Namespace) -> int:
         gap = max((b - a_) * 1e-9 for a_, b in zip(ts, ts[1:])) if len(ts) > 1 else 0.0
         rate = (len(ts) - 1) / dur if dur > 0 else 0.0
         table.add_row(topic, schemas[topic], str(len(ts)), f"{rate:.1f}", f"{dur:.1f}", f"{gap:.3f}")
-    Console().print(table)
+    # a key is the one thing a user copies from here: never cut it, however narrow the terminal
+    Console(width=max(160, Console().width)).print(table)
     if t_all:
         print(f"{len(t_all)} messages, {(max(t_all) - min(t_all)) * 1e-9:.1f} s")
     if clocks:
