@@ -45,12 +45,12 @@ def main(prog: str, factory: NodeFactory, argv: list[str] | None = None) -> int:
     try:
         sc, box_pose = for_trial(load_scenario(args.scenario, args.overrides), args.trial, args.seed)
         node = factory(sc, box_pose, args.robot_id)
-    except ConfigError as exc:
+        epoch = args.epoch_ns if args.epoch_ns is not None else time.time_ns()
+        links = LinkTable(sc.links, sc.run.seed, epoch)
+        runner = run_node(node, zenoh_args_from(args), links, sc.run.run_id)
+    except ConfigError as exc:  # scenario, flags, or a session Zenoh refused to open
         print(f"{prog}: configuration error: {exc}", file=sys.stderr)
         return 2
-    epoch = args.epoch_ns if args.epoch_ns is not None else time.time_ns()
-    links = LinkTable(sc.links, sc.run.seed, epoch)
-    runner = run_node(node, zenoh_args_from(args), links, sc.run.run_id)
     logging.getLogger(prog).info("stopped: %d in, %d out, %d malformed", runner.messages_in,
                                  runner.messages_out, node.decode_errors)
     return 0

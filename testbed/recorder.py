@@ -23,6 +23,7 @@ from typing import Any
 
 from testbed import keys
 from testbed.codec import DecodeError, decode, encode, schema_name
+from testbed.config import ConfigError
 from testbed.keys import keyexpr_matches
 from testbed.mcaplog import McapLog
 from testbed.messages import LinkDecisions
@@ -214,11 +215,15 @@ def main(argv: list[str] | None = None) -> int:
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     signal.signal(signal.SIGINT, lambda *_: stop.set())
-    with open_session(zenoh_args_from(args)) as session:
-        paths = record(session, args.run, args.out,
-                       run_metadata(text, args.seed, args.overrides, "zenoh"), stop,
-                       o=RecordOptions(tuple(args.topics), tuple(args.exclude), args.duration,
-                                       args.split_duration, args.split_size))
+    try:
+        with open_session(zenoh_args_from(args)) as session:
+            paths = record(session, args.run, args.out,
+                           run_metadata(text, args.seed, args.overrides, "zenoh"), stop,
+                           o=RecordOptions(tuple(args.topics), tuple(args.exclude), args.duration,
+                                           args.split_duration, args.split_size))
+    except ConfigError as exc:
+        print(f"testbed record: configuration error: {exc}", file=sys.stderr)
+        return 2
     print("recorded " + ", ".join(paths), flush=True)
     return 0
 

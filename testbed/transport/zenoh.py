@@ -16,6 +16,7 @@ import heapq
 import json
 import logging
 import queue
+import re
 import signal
 import sys
 import threading
@@ -82,36 +83,75 @@ def zenoh_args_from(ns: Any) -> ZenohArgs:
                      ns.certs, ns.identity)
 
 
+class SessionError(ConfigError):
+    """Zenoh refused a setting or could not open the session (names the flag)."""
+
+
+def _insert(conf: zenoh.Config, path: str, value: Any, flag: str) -> None:
+    try:
+        conf.insert_json5(path, json.dumps(value))
+    except zenoh.ZError as exc:
+        raise SessionError(f"{flag}: Zenoh refused {value!r} for {path}: {exc}") from None
+
+
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9a-fA-F:.]+\]|[^/:\[\]]+):(\d{1,5})(#.*)?$"
+                       r"|^unixsock-stream/.+$")
+
+
+def _check_endpoints(endpoints: tuple[str, ...], flag: str) -> None:
+    for e in endpoints:
+        m = _ENDPOINT.match(e)
+        if not m or (m.group(3) and int(m.group(3)) > 65535):
+            raise ConfigError(f"{flag} {e!r}: expected PROTO/ADDRESS:PORT, e.g. "
+                              "tcp/127.0.0.1:7447 or tls/[::1]:7447")
+
+
 def make_config(za: ZenohArgs) -> zenoh.Config:
-    conf = zenoh.Config.from_file(za.config) if za.config else zenoh.Config()
-    conf.insert_json5("mode", json.dumps(za.mode))
+    _check_endpoints(za.connect, "--connect")
+    _check_endpoints(za.listen, "--listen")
+    try:
+        conf = zenoh.Config.from_file(za.config) if za.config else zenoh.Config()
+    except zenoh.ZError as exc:
+        raise SessionError(f"--config {za.config}: not a usable Zenoh JSON5 config: {exc}") from None
+    _insert(conf, "mode", za.mode, "--mode")
     if za.connect:
-        conf.insert_json5("connect/endpoints", json.dumps(list(za.connect)))
+        _insert(conf, "connect/endpoints", list(za.connect), "--connect")
     if za.listen:
-        conf.insert_json5("listen/endpoints", json.dumps(list(za.listen)))
+        _insert(conf, "listen/endpoints", list(za.listen), "--listen")
     if not za.scouting:
-        conf.insert_json5("scouting/multicast/enabled", "false")
-        conf.insert_json5("scouting/gossip/enabled", "true")
+        _insert(conf, "scouting/multicast/enabled", False, "--scouting")
+        _insert(conf, "scouting/gossip/enabled", True, "--scouting")
     if za.certs or za.identity:
         from testbed.security import tls_config
 
         if not (za.certs and za.identity):
             raise ConfigError("--certs and --identity: expected both (mutual TLS needs a "
                               "certificate directory and this process's name in it)")
-        conf.insert_json5("transport/link/tls", json.dumps(tls_config(za.certs, za.identity)))
+        _insert(conf, "transport/link/tls", tls_config(za.certs, za.identity), "--certs")
     if za.acl:
         try:
-            conf.insert_json5("access_control", json.dumps(json.loads(open(za.acl).read())))
+            acl = json.loads(open(za.acl).read())
         except (OSError, ValueError) as exc:
             raise ConfigError(f"--acl {za.acl}: expected a JSON access_control object ({exc})") \
                 from None
+        _insert(conf, "access_control", acl, f"--acl {za.acl}")
     return conf
+
+
+def _open(za: ZenohArgs) -> zenoh.Session:
+    conf = make_config(za)
+    try:
+        return zenoh.open(conf)
+    except zenoh.ZError as exc:
+        where = ", ".join([*(f"--connect {e}" for e in za.connect),
+                           *(f"--listen {e}" for e in za.listen)]) or "no endpoints"
+        raise SessionError(f"cannot open a Zenoh session ({za.mode}; {where}): {exc}") from None
 
 
 @contextmanager
 def open_session(za: ZenohArgs) -> Iterator[zenoh.Session]:
     """A Zenoh session that is always closed (an open one hangs the exit)."""
-    session = zenoh.open(make_config(za))
+    session = _open(za)
     try:
         yield session
     finally:
@@ -427,7 +467,7 @@ class Router:
         query.reply(keys.clock(self.name), encode(Heartbeat(self.clock(), self._seq, self.name)))
 
     def __enter__(self) -> zenoh.Session:
-        self.session = zenoh.open(make_config(self.args))
+        self.session = _open(self.args)
         self._clock_q = self.session.declare_queryable(keys.clock(self.name), self._on_clock)
         return self.session
 
