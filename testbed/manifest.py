@@ -55,6 +55,7 @@ class Manifest:
     zenoh_config: str = ""
     launcher: str = "ip netns exec {host} {cmd}"
     out: str = "out/hosts"
+    python: str = ""  # the interpreter on the hosts (default: the one running `testbed up`)
     secure: bool = False  # mutual TLS + access control on every link
     certs: str = "out/certs"  # where `testbed certs` writes (never commit private keys)
 
@@ -199,8 +200,8 @@ def up_all(m: Manifest, manifest_path: str, stop: threading.Event | None = None)
     launched: list[tuple[str, subprocess.Popen[bytes]]] = []
     hosts = sorted(m.hosts, key=lambda n: 0 if m.hosts[n].router_port else 1)  # routers first
     for name in hosts:
-        cmd = shlex.join([sys.executable, "-m", "testbed.cli", "up", manifest_path, "--host", name,
-                          "--epoch-ns", str(epoch)])
+        cmd = shlex.join([m.python or sys.executable, "-m", "testbed.cli", "up", manifest_path,
+                          "--host", name, "--epoch-ns", str(epoch)])
         line = m.launcher.format(host=name, address=m.hosts[name].address, cmd=cmd)
         launched.append((name, subprocess.Popen(line, shell=True, start_new_session=True)))
         if m.hosts[name].router_port:

@@ -38,3 +38,39 @@ def test_host_endpoints_override_and_are_checked(tmp_path):
     f.write_text(text.replace('address = "10.77.0.2"', 'address = "10.77.0.2"\nconnect = ["10.0.0.1"]'))
     with pytest.raises(ConfigError, match=r"hosts.tb-rob.connect.*tcp/ADDRESS:PORT"):
         load_manifest(f)
+
+
+def test_every_shipped_manifest_loads(tmp_path):
+    import glob
+
+    for path in sorted(glob.glob("deploy/hosts/*.toml")):
+        m = load_manifest(path)
+        assert m.routers(), path
+        argv = _node_argv(m, next(iter(m.hosts)), m.hosts[next(iter(m.hosts))].nodes[0], "r", 0,
+                          tmp_path)
+        assert "--connect" in argv
+        if m.secure:
+            assert "--certs" in argv and "--identity" in argv
+
+
+def test_up_all_runs_each_host_through_the_launcher_template(tmp_path):
+    import threading
+
+    from testbed.manifest import up_all
+
+    calls = tmp_path / "calls.txt"
+    text = open("deploy/hosts/three_hosts.toml").read().replace(
+        '\nlauncher = "ip netns exec {host} {cmd}"',
+        f'\nlauncher = "echo {{host}} {{address}} {{cmd}} >> {calls}"\npython = "/opt/py"')
+    f = tmp_path / "m.toml"
+    f.write_text(text)
+    m = load_manifest(f)
+    rc = up_all(m, str(f), threading.Event())
+    assert rc == 1  # every "host" returned at once: up_all notices and stops
+    lines = calls.read_text().splitlines()
+    assert [ln.split()[0] for ln in lines] == ["tb-plt", "tb-rob", "tb-ctl"]  # the router's first
+    host, addr, py, *rest = lines[1].split()
+    assert (host, addr, py) == ("tb-rob", "10.77.0.2", "/opt/py")
+    assert rest[:4] == ["-m", "testbed.cli", "up", str(f)] and rest[4:6] == ["--host", "tb-rob"]
+    epochs = {ln.split("--epoch-ns")[1].split()[0] for ln in lines}
+    assert len(epochs) == 1  # one time base for every host's scheduled events
