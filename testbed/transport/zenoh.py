@@ -202,7 +202,9 @@ class ZenohRunner:
         self._pending: list[tuple[int, int, str, bytes, Any]] = []  # (at, n, key, data, msg)
         self._counter = 0
         # every link decision, sent in batches (the recorder unpacks them per link)
-        self._decisions: list[LinkDecision] = []
+        self._impair_key, self._set_key = keys.impair(run_id), keys.admin_set(run_id)
+        # raw tuples on the hot path; LinkDecision objects are built when a batch is sent
+        self._decisions: list[tuple[int, int, str, str, int, str, float]] = []
         self._decision_seq: dict[str, int] = {}
         self._cur_seq = -1
         links.hook = self._on_decision
@@ -321,10 +323,10 @@ class ZenohRunner:
 
     # -- the loop ----------------------------------------------------------
     def _arrive(self, arrival_ns: int, key: str, payload: bytes, sender: str) -> None:
-        if key == keys.impair(self.run_id):
+        if key == self._impair_key:
             self._apply_update(payload)
             return
-        if key == keys.admin_set(self.run_id):
+        if key == self._set_key:
             self._apply_param(payload)
             return
         try:  # decoded once, here, so that decisions name the message's seq
@@ -341,14 +343,13 @@ class ZenohRunner:
     def _on_decision(self, link: str, key: str, action: str, delay_s: float, now_ns: int) -> None:
         n = self._decision_seq.get(link, 0)
         self._decision_seq[link] = n + 1
-        self._decisions.append(LinkDecision(now_ns, n, link, key, self._cur_seq, action,
-                                            delay_s, -1))
+        self._decisions.append((now_ns, n, link, key, self._cur_seq, action, delay_s))
 
     def _flush_decisions(self, now_ns: int) -> None:
         if self._decisions:
             key = keys.decisions(self.run_id, self.node.name)
             batch = LinkDecisions(now_ns, self.node.next_seq(key), self.node.name,
-                                  tuple(self._decisions))
+                                  tuple(LinkDecision(*d, -1) for d in self._decisions))
             self._decisions = []
             self._put([(key, batch)])
 
