@@ -116,9 +116,106 @@ def _to_wire(v: Any) -> Any:
     return v
 
 
+# The fast path: exact msgpack types, no error paths built. It accepts a subset
+# of what the validators above accept; anything else (including every error)
+# goes to them, so they alone decide what is valid and word each error.
+FastCheck = Callable[[Any], Any]
+
+
+class _Slow(Exception):
+    """Not handled by the fast path."""
+
+
+def _f_float(v: Any) -> float:
+    if type(v) is float:
+        if v - v == 0.0:  # finite (inf - inf and nan - nan are nan)
+            return v
+        raise _Slow
+    if type(v) is int and -_INT64 <= v < _INT64:
+        return float(v)
+    raise _Slow
+
+
+def _f_int(v: Any) -> int:
+    if type(v) is int and -_INT64 <= v < _INT64:
+        return v
+    raise _Slow
+
+
+def _f_bool(v: Any) -> bool:
+    if type(v) is bool:
+        return v
+    raise _Slow
+
+
+def _f_str(v: Any) -> str:
+    if type(v) is str and len(v) <= MAX_STR_LEN:
+        return v
+    raise _Slow
+
+
+def _fast(tp: Any) -> FastCheck:
+    scalar = {float: _f_float, int: _f_int, bool: _f_bool, str: _f_str}.get(tp)
+    if scalar is not None:
+        return scalar
+    if dataclasses.is_dataclass(tp):
+        return _fast_struct(tp)  # type: ignore[arg-type]
+    args = typing.get_args(tp)
+    if len(args) == 2 and args[1] is Ellipsis:
+        item = _fast(args[0])
+
+        def f_seq(v: Any) -> tuple[Any, ...]:
+            if type(v) is not list or len(v) > MAX_SEQUENCE_LEN:
+                raise _Slow
+            return tuple([item(x) for x in v])
+
+        return f_seq
+    items = [_fast(a) for a in args]
+    m = len(items)
+
+    def f_fixed(v: Any) -> tuple[Any, ...]:
+        if type(v) is not list or len(v) != m:
+            raise _Slow
+        return tuple([c(x) for c, x in zip(items, v)])
+
+    return f_fixed
+
+
+# Per struct, generated code with the scalar checks inline (one call per message
+# instead of one per field: decoding is on every receiver's latency path).
+_INLINE = {
+    int: "if type({a}) is not int or not -B <= {a} < B: raise Slow",
+    bool: "if type({a}) is not bool: raise Slow",
+    str: "if type({a}) is not str or len({a}) > S: raise Slow",
+    float: ("if type({a}) is float:\n        if {a} - {a} != 0.0: raise Slow\n"
+            "    elif type({a}) is int and -B <= {a} < B: {a} = float({a})\n    else: raise Slow"),
+}
+
+
+def _fast_struct(cls: type) -> FastCheck:
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    env: dict[str, Any] = {"Slow": _Slow, "B": _INT64, "S": MAX_STR_LEN, "cls": cls}
+    args = [f"a{i}" for i in range(len(names))]
+    lines = ["def f_struct(v):",
+             f"    if type(v) is not list or len(v) != {len(names)}: raise Slow",
+             f"    {', '.join(args)}{',' if len(args) == 1 else ''} = v"]
+    for a, n in zip(args, names):
+        tp = hints[n]
+        if tp in _INLINE:
+            lines.append("    " + _INLINE[tp].format(a=a))
+        else:
+            env[f"check_{a}"] = _fast(tp)
+            lines.append(f"    {a} = check_{a}({a})")
+    lines.append(f"    return cls({', '.join(args)})")
+    exec("\n".join(lines), env)  # noqa: S102 - source built above from field types only
+    return env["f_struct"]  # type: ignore[no-any-return]
+
+
 _DECODERS: dict[str, tuple[int, Validator]] = {
     name: (version, _struct_validator(cls)) for name, (cls, version) in MESSAGE_TYPES.items()
 }
+_FAST: dict[str, FastCheck] = {name: _fast(cls) for name, (cls, _) in MESSAGE_TYPES.items()}
 _NAMES: dict[type, str] = {cls: name for name, (cls, _) in MESSAGE_TYPES.items()}
 
 
@@ -152,6 +249,10 @@ def decode(data: bytes | bytearray | memoryview) -> Any:
     want_version, validate = _DECODERS[name]
     if version != want_version or isinstance(version, bool):
         _fail(f"{name}.version", f"version {want_version}", version)
+    try:
+        return _FAST[name](body)
+    except Exception:  # _Slow, or a __post_init__ check: the full validator decides
+        pass
     try:
         return validate(body, name)
     except DecodeError:

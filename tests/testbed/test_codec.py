@@ -97,3 +97,47 @@ def test_json_schema_lists_fields_in_wire_order():
     assert s["x-field-order"] == ["stamp_ns", "seq", "robot_id", "force_n"]
     assert s["properties"]["force_n"] == {"type": "number"}
     assert not math.isnan(decode(encode(ForceReading(0, 0, 1, 1.0))).force_n)
+
+
+odd_values = st.one_of(st.none(), st.booleans(), st.integers(), st.floats(), st.text(max_size=5),
+                       st.binary(max_size=5), st.lists(st.integers(), max_size=3),
+                       st.just(2**63), st.just(-(2**63) - 1), st.just(float("nan")))
+
+
+def _mutate(data, wire):
+    """Replace random leaves of a wire body with odd values."""
+    if isinstance(wire, list) and wire and data.draw(st.booleans()):
+        i = data.draw(st.integers(0, len(wire) - 1))
+        wire = list(wire)
+        wire[i] = _mutate(data, wire[i]) if data.draw(st.booleans()) else data.draw(odd_values)
+    return wire
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGE_TYPES))
+@settings(max_examples=80)
+@given(data=st.data())
+def test_fast_decoder_agrees_with_the_validators(name, data):
+    from testbed.codec import _DECODERS, _FAST
+
+    msg = data.draw(strategy_for(MESSAGE_TYPES[name][0]))
+    body = _mutate(data, msgpack.unpackb(encode(msg))[2])
+    version, slow = _DECODERS[name]
+    try:
+        want = slow(body, name)
+    except Exception:
+        want = None
+    try:
+        got = _FAST[name](body)
+    except Exception:
+        got = None  # the fast path may always decline: decode() then asks the validators
+    if got is not None:
+        assert got == want and type(got) is type(want)
+    try:
+        wire = msgpack.packb([name, version, body])
+    except (OverflowError, TypeError):
+        return  # not representable in msgpack: cannot arrive on the wire
+    if want is None:
+        with pytest.raises(DecodeError):
+            decode(wire)
+    else:
+        assert decode(wire) == want
