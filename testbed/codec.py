@@ -228,11 +228,42 @@ def schema_name(msg_or_type: Any) -> str:
         raise TypeError(f"{cls.__name__} is not a registered message type") from None
 
 
+def _wire_fn(cls: type) -> Callable[[Any], list[Any]]:
+    """Generated ``msg -> [field values]``, nested dataclasses as arrays (msgpack
+    packs tuples as arrays, so scalar tuples pass as they are)."""
+    hints = typing.get_type_hints(cls)
+    env: dict[str, Any] = {}
+    parts = []
+    for i, f in enumerate(dataclasses.fields(cls)):
+        tp = hints[f.name]
+        args = typing.get_args(tp)
+        if dataclasses.is_dataclass(tp):
+            env[f"w{i}"] = _wire_fn(tp)  # type: ignore[arg-type]
+            parts.append(f"w{i}(m.{f.name})")
+        elif len(args) == 2 and args[1] is Ellipsis and dataclasses.is_dataclass(args[0]):
+            env[f"w{i}"] = _wire_fn(args[0])
+            parts.append(f"[w{i}(x) for x in m.{f.name}]")
+        elif args and any(dataclasses.is_dataclass(a) or typing.get_args(a) for a in args):
+            env[f"w{i}"] = _to_wire  # nested containers: the generic walk
+            parts.append(f"w{i}(m.{f.name})")
+        else:
+            parts.append(f"m.{f.name}")
+    exec(f"def wire(m):\n    return [{', '.join(parts)}]", env)  # noqa: S102 - from field types only
+    return env["wire"]  # type: ignore[no-any-return]
+
+
+_ENCODERS: dict[type, tuple[str, int, Callable[[Any], list[Any]]]] = {
+    cls: (name, version, _wire_fn(cls)) for name, (cls, version) in MESSAGE_TYPES.items()
+}
+
+
 def encode(msg: Any) -> bytes:
     """Serialise a registered message to msgpack bytes."""
-    name = schema_name(msg)
-    version = MESSAGE_TYPES[name][1]
-    return msgpack.packb([name, version, _to_wire(msg)], use_bin_type=True)  # type: ignore[no-any-return]
+    try:
+        name, version, wire = _ENCODERS[type(msg)]
+    except KeyError:
+        raise TypeError(f"{type(msg).__name__} is not a registered message type") from None
+    return msgpack.packb([name, version, wire(msg)], use_bin_type=True)  # type: ignore[no-any-return]
 
 
 def decode(data: bytes | bytearray | memoryview) -> Any:

@@ -141,3 +141,14 @@ def test_fast_decoder_agrees_with_the_validators(name, data):
             decode(wire)
     else:
         assert decode(wire) == want
+
+
+@pytest.mark.parametrize("name", sorted(MESSAGE_TYPES))
+@settings(max_examples=40)
+@given(data=st.data())
+def test_generated_encoder_writes_the_documented_wire_form(name, data):
+    from testbed.codec import _to_wire
+
+    msg = data.draw(strategy_for(MESSAGE_TYPES[name][0]))
+    version = MESSAGE_TYPES[name][1]
+    assert encode(msg) == msgpack.packb([name, version, _to_wire(msg)], use_bin_type=True)
