@@ -229,7 +229,8 @@ def cmd_replay(a: argparse.Namespace) -> int:
     from testbed.replay import Player, ReplayOptions, load, select
     from testbed.transport.zenoh import open_session, zenoh_args_from
 
-    o = ReplayOptions(a.rate, a.loop, a.start, a.end, a.topics, a.exclude, a.remap, a.replace)
+    o = ReplayOptions(a.rate, a.loop, a.start, a.end, a.topics, a.exclude, a.remap, a.replace,
+                      a.decisions)
     recs = select(load(a.log), o)
     if not recs:
         print("replay: nothing selected", file=sys.stderr)
@@ -448,6 +449,8 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--remap", action="append", default=[], metavar="OLD=NEW")
     rp.add_argument("--replace", nargs="*", default=[], metavar="NODE",
                     help="replay only these nodes' recorded outputs (live nodes do the rest)")
+    rp.add_argument("--decisions", action="store_true",
+                    help="also republish the link-decision channels (skipped by default)")
     add_zenoh_args(rp)
     sw = sub.add_parser("sweep", help="run a parameter grid or random sample (CSV, summary, plots)")
     sw.add_argument("spec")

@@ -38,6 +38,7 @@ class ReplayOptions:
     exclude: list[str] = field(default_factory=list)
     remap: list[str] = field(default_factory=list)
     replace: list[str] = field(default_factory=list)
+    decisions: bool = False  # also republish the log's link-decision channels
     clock_key: str = "tb/replay/clock"
     control_key: str = "tb/replay/control"
 
@@ -58,6 +59,8 @@ def select(records: list[Record], o: ReplayOptions) -> list[Record]:
         if any(keyexpr_matches(p, r.topic) for p in o.exclude):
             continue
         if o.replace and r.publisher not in o.replace:
+            continue
+        if not o.decisions and r.schema == "tb.LinkDecision":  # the log's annotations, not traffic
             continue
         out.append(r)
     return out
@@ -87,6 +90,8 @@ class Player:
         self._anchor_wall = 0.0
         self._anchor_log = self.times[0] if self.times else 0
         self.published = 0
+        self.skipped = 0
+        self._bad: set[str] = set()
         self._pubs: dict[str, Any] = {}
 
     # -- control (any thread) ----------------------------------------------
@@ -168,7 +173,14 @@ class Player:
         topic = remapped(r.topic, self.o.remap)
         pub = self._pubs.get(topic)
         if pub is None:
-            pub = self.session.declare_publisher(topic)
+            try:
+                pub = self.session.declare_publisher(topic)
+            except Exception as exc:  # e.g. a channel name that is not a concrete key
+                self.skipped += 1
+                if topic not in self._bad:
+                    self._bad.add(topic)
+                    print(f"replay: skipping channel {topic!r}: {exc}", file=sys.stderr)
+                return
             self._pubs[topic] = pub
         pub.put(r.data, attachment=(r.publisher or "replay").encode())
         self.published += 1

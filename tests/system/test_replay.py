@@ -93,3 +93,11 @@ def test_pause_resume_seek_through_the_queryable(log_path):
     gaps = np.diff(times) * 1e-9
     assert gaps.max() > 0.5  # the pause
     assert len(got) < 0.8 * len(recs)  # the seek skipped most of the log
+
+
+def test_link_decisions_are_annotations_skipped_unless_asked(log_path):
+    recs = load(log_path)
+    assert any(r.schema == "tb.LinkDecision" for r in recs)
+    assert not any(r.schema == "tb.LinkDecision" for r in select(recs, ReplayOptions()))
+    kept = select(recs, ReplayOptions(decisions=True))
+    assert sum(r.schema == "tb.LinkDecision" for r in kept) == sum(r.schema == "tb.LinkDecision" for r in recs)
