@@ -94,8 +94,9 @@ def _insert(conf: zenoh.Config, path: str, value: Any, flag: str) -> None:
         raise SessionError(f"{flag}: Zenoh refused {value!r} for {path}: {exc}") from None
 
 
-_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9a-fA-F:.]+\]|[^/:\[\]]+):(\d{1,5})(#.*)?$"
-                       r"|^unixsock-stream/.+$")
+# Zenoh locators: PROTO/ADDRESS:PORT, then optional ?metadata and #config
+_ENDPOINT = re.compile(r"^(tcp|udp|tls|quic|ws)/(\[[0-9a-fA-F:.]+\]|[^/:\[\]?#]+):(\d{1,5})"
+                       r"(\?[^#]*)?(#.*)?$|^unixsock-stream/.+$")
 
 
 def _check_endpoints(endpoints: tuple[str, ...], flag: str) -> None:

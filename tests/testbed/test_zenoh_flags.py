@@ -20,7 +20,8 @@ def test_malformed_endpoints_name_the_flag(endpoint):
 
 
 def test_good_endpoints_pass():
-    make_config(ZenohArgs(connect=("tcp/127.0.0.1:7447", "tls/[::1]:7447", "tcp/host-a:1")))
+    make_config(ZenohArgs(connect=("tcp/127.0.0.1:7447", "tls/[::1]:7447", "tcp/host-a:1",
+                                   "tcp/10.0.0.1:7447#iface=eth0", "udp/10.0.0.1:7447?rel=0")))
 
 
 def test_access_control_zenoh_refuses_is_named(tmp_path):
