@@ -161,6 +161,8 @@ def open_session(za: ZenohArgs) -> Iterator[zenoh.Session]:
 
 @dataclass
 class _Inbox:
+    """Samples to a queue, for :class:`Subscriber` (the launcher's and tests' collector)."""
+
     q: queue.SimpleQueue[tuple[int, str, bytes, str]] = field(default_factory=queue.SimpleQueue)
 
     def callback(self, sample: zenoh.Sample) -> None:
@@ -202,9 +204,9 @@ class ZenohRunner:
         self._deadline_ns = 0
         self._pending: list[tuple[int, int, str, bytes, Any]] = []  # (at, n, key, data, msg)
         self._counter = 0
-        # every link decision, sent in batches (the recorder unpacks them per link)
         self._impair_key, self._set_key = keys.impair(run_id), keys.admin_set(run_id)
-        # raw tuples on the hot path; LinkDecision objects are built when a batch is sent
+        # every link decision, sent in batches (the recorder unpacks them per link): raw
+        # tuples on the hot path, LinkDecision objects built when a batch is sent
         self._decisions: list[tuple[int, int, str, str, int, str, float]] = []
         self._decision_seq: dict[str, int] = {}
         self._cur_seq = -1
@@ -238,7 +240,7 @@ class ZenohRunner:
     def _declare(self) -> None:
         for pattern in self.node.subscriptions():
             self._declared.append(self.session.declare_subscriber(pattern, self._on_sample))
-        for admin in (keys.impair(self.run_id), keys.admin_set(self.run_id)):
+        for admin in (self._impair_key, self._set_key):
             self._declared.append(self.session.declare_subscriber(admin, self._on_sample))
         self._declared.append(
             self.session.liveliness().declare_token(keys.alive(self.run_id, self.node.name)))
