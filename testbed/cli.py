@@ -207,7 +207,11 @@ def cmd_recover(a: argparse.Namespace) -> int:
 def cmd_resim(a: argparse.Namespace) -> int:
     from testbed.resim import resim
 
-    rep = resim(Path(a.log).read_bytes(), a.node, a.set)
+    try:
+        rep = resim(Path(a.log).read_bytes(), a.node, a.set)
+    except ValueError as exc:  # not a log resim can use (it says why)
+        print(f"testbed resim: {exc}", file=sys.stderr)
+        return 2
     print(f"resim {a.node}: {rep.inputs} inputs replayed, {rep.outputs} outputs"
           + (f", {rep.skipped_corrupted} corrupted copies skipped" if rep.skipped_corrupted else ""))
     for key, kd in rep.keys.items():
@@ -215,8 +219,8 @@ def cmd_resim(a: argparse.Namespace) -> int:
             print(f"  {key}: {kd.compared} messages, identical")
             continue
         worst = sorted(kd.max_abs.items(), key=lambda kv: -kv[1])[:5]
-        print(f"  {key}: {kd.compared - kd.identical}/{kd.compared} differ from t = "
-              f"{kd.first_diff_s:.3f} s; largest |diff|: "
+        since = f" from t = {kd.first_diff_s:.3f} s" if kd.first_diff_s is not None else ""
+        print(f"  {key}: {kd.compared - kd.identical}/{kd.compared} differ{since}; largest |diff|: "
               + ", ".join(f"{k} {v:.4g}" for k, v in worst)
               + (f"; {kd.missing} unmatched" if kd.missing else ""))
     print("identical" if rep.identical else "outputs differ")

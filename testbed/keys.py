@@ -79,6 +79,10 @@ def decisions(run: str, node: str) -> str:
     return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/decisions"
 
 
+def journal(run: str, node: str) -> str:
+    return f"{run_prefix(run)}/admin/{_check(node, 'node name')}/journal"
+
+
 def alive(run: str, node: str) -> str:
     return f"{run_prefix(run)}/alive/{_check(node, 'node name')}"
 
@@ -108,6 +112,7 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/admin/set", "ParamUpdate", "testbed inject --set", "every node"),
     ("tb/<run>/admin/<node>/links", "LinkStats", "every node", "recorder"),
     ("tb/<run>/admin/<node>/decisions", "LinkDecisions", "every node", "recorder"),
+    ("tb/<run>/admin/<node>/journal", "NodeJournal", "every node", "recorder"),
     ("tb/<run>/alive/<node>", "liveliness token", "every node", "controller, launcher"),
     ("tb/clock/<router>", "Heartbeat (query reply)", "every router", "every node, at start"),
 ]

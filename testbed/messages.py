@@ -210,6 +210,33 @@ class LinkDecisions:
 
 
 @dataclass(frozen=True, slots=True)
+class JournalEntry:
+    """One call the Zenoh driver made into a node, with the time it passed.
+
+    ``kind``: start (``value``: how the node was built, JSON), timer (``name``
+    = timer), message (``name`` = key, ``seq`` = the message's seq, -1 for a
+    copy altered in flight), peer (``seq`` = 1 alive / 0 lost), param
+    (``value`` = TOML value), stop.
+    """
+
+    kind: str
+    now_ns: int
+    name: str
+    seq: int
+    value: str
+
+
+@dataclass(frozen=True, slots=True)
+class NodeJournal:
+    """Zenoh runtime, node -> recorder: a batch of the node's journal, for resim."""
+
+    stamp_ns: int
+    seq: int
+    node: str
+    entries: tuple[JournalEntry, ...]
+
+
+@dataclass(frozen=True, slots=True)
 class ImpairmentUpdate:
     """Admin -> nodes: replace the profile of links matching the patterns.
 
@@ -266,8 +293,9 @@ MESSAGE_TYPES: dict[str, tuple[type, int]] = {
     "tb.LinkStats": (LinkStats, 1),
     "tb.LinkDecision": (LinkDecision, 1),
     "tb.LinkDecisions": (LinkDecisions, 1),
+    "tb.NodeJournal": (NodeJournal, 1),
     "tb.ImpairmentUpdate": (ImpairmentUpdate, 1),
     "tb.RunEvent": (RunEvent, 1),
     "tb.ParamUpdate": (ParamUpdate, 1),
 }
-NESTED_TYPES: tuple[type, ...] = (BodyState, LinkDecision)
+NESTED_TYPES: tuple[type, ...] = (BodyState, LinkDecision, JournalEntry)

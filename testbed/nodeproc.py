@@ -7,6 +7,7 @@ scenario for the trial, build the node, run it under the Zenoh driver.
 from __future__ import annotations
 
 import argparse
+import json
 import logging
 import sys
 import time
@@ -47,7 +48,9 @@ def main(prog: str, factory: NodeFactory, argv: list[str] | None = None) -> int:
         node = factory(sc, box_pose, args.robot_id)
         epoch = args.epoch_ns if args.epoch_ns is not None else time.time_ns()
         links = LinkTable(sc.links, sc.run.seed, epoch)
-        runner = run_node(node, zenoh_args_from(args), links, sc.run.run_id)
+        origin = json.dumps({"scenario": sc.text, "overrides": args.overrides,
+                             "trial": args.trial, "seed": args.seed})  # resim rebuilds from it
+        runner = run_node(node, zenoh_args_from(args), links, sc.run.run_id, origin)
     except ConfigError as exc:  # scenario, flags, or a session Zenoh refused to open
         print(f"{prog}: configuration error: {exc}", file=sys.stderr)
         return 2

@@ -9,6 +9,13 @@ report of where and by how much the outputs differ.
 
 Copies corrupted in flight are not in the log (only their fate is); they
 are skipped, as the original node most likely skipped them too.
+
+For logs of the Zenoh runtime: each node's driver journals every call it
+made into the node with the time it passed (``tb/<run>/admin/<node>/journal``:
+start with how the node was built, timers, deliveries by key and seq, peer
+changes, live parameters, stop), so the node is rebuilt and called exactly as
+it was; its outputs are compared, per key in seq order, with what the
+recorder received from it.
 """
 
 from __future__ import annotations
@@ -21,10 +28,11 @@ from dataclasses import dataclass, field, replace
 from typing import Any
 
 from testbed.codec import DecodeError, decode, encode, to_dict
+from testbed.config import parse_value
 from testbed.mcaplog import read_metadata, read_records
-from testbed.messages import LinkDecision
+from testbed.messages import LinkDecision, NodeJournal
 from testbed.nodes import build_node
-from testbed.scenario import Scenario, scenario_from_metadata
+from testbed.scenario import Scenario, for_trial, parse_scenario, scenario_from_metadata
 
 
 @dataclass
@@ -74,6 +82,8 @@ def _numeric_diffs(a: Any, b: Any, prefix: str, out: dict[str, float]) -> None:
 
 
 def resim(data: bytes, node_name: str, overrides: list[str] | None = None) -> ResimReport:
+    if read_metadata(io.BytesIO(data)).get("runtime") == "zenoh":
+        return _resim_journal(data, node_name, overrides)
     sc, pose = scenario_of(data, overrides)
     node = build_node(node_name, sc, pose)
     payloads: dict[tuple[str, int], bytes] = {}
@@ -128,16 +138,83 @@ def resim(data: bytes, node_name: str, overrides: list[str] | None = None) -> Re
         else:
             heapq.heappush(heap, (t + item.period_ns, 1, order, item))
             emit(node.on_timer(item.name, t), t)
+    return ResimReport(node_name, n_in, sum(len(v) for v in produced.values()), skipped,
+                       _compare(recorded, produced, times=True))
+
+
+def _compare(recorded: dict[str, list[tuple[int, bytes]]], produced: dict[str, list[tuple[int, bytes]]],
+             times: bool, t0_ns: int = 0) -> dict[str, KeyDiff]:
     report: dict[str, KeyDiff] = {}
     for key in sorted(set(recorded) | set(produced)):
         a, b = recorded.get(key, []), produced.get(key, [])
         kd = KeyDiff(compared=min(len(a), len(b)), missing=abs(len(a) - len(b)))
         for (ta, pa), (tb, pb) in zip(a, b):
-            if ta == tb and pa == pb:
+            if pa == pb and (ta == tb or not times):
                 kd.identical += 1
                 continue
             if kd.first_diff_s is None:
-                kd.first_diff_s = ta * 1e-9
+                kd.first_diff_s = (ta - t0_ns) * 1e-9
             _numeric_diffs(to_dict(decode(pa)), to_dict(decode(pb)), "", kd.max_abs)
         report[key] = kd
-    return ResimReport(node_name, n_in, sum(len(v) for v in produced.values()), skipped, report)
+    return report
+
+
+_DRIVER_SCHEMAS = {"tb.LinkStats", "tb.LinkDecision", "tb.LinkDecisions", "tb.NodeJournal"}
+
+
+def _resim_journal(data: bytes, node_name: str, overrides: list[str] | None) -> ResimReport:
+    """Zenoh-runtime logs: call the node exactly as its driver did (see the module doc)."""
+    batches: list[NodeJournal] = []
+    payloads: dict[tuple[str, int], bytes] = {}
+    recorded: dict[str, list[tuple[int, int, bytes]]] = {}  # key -> (seq, log time, bytes)
+    t0_ns = None
+    for rec in read_records(io.BytesIO(data)):
+        t0_ns = rec.log_time_ns if t0_ns is None else t0_ns
+        if rec.schema == "tb.NodeJournal":
+            j = decode(rec.data)
+            if j.node == node_name:
+                batches.append(j)
+            continue
+        payloads[(rec.topic, rec.sequence)] = rec.data
+        if rec.publisher == node_name and rec.schema not in _DRIVER_SCHEMAS:
+            if rec.schema == "tb.RunEvent" and decode(rec.data).kind == "clock":
+                continue  # the driver's, not the node's
+            recorded.setdefault(rec.topic, []).append((rec.sequence, rec.log_time_ns, rec.data))
+    entries = [e for j in sorted(batches, key=lambda j: j.seq) for e in j.entries]
+    if not entries or entries[0].kind != "start":
+        raise ValueError(f"resim: the log has no journal of {node_name!r} from its start "
+                         "(made by an older version, or the recorder started late)")
+    start = json.loads(entries[0].value)
+    o = start["origin"]
+    sc, pose = for_trial(parse_scenario(o["scenario"], list(o["overrides"]) + list(overrides or []),
+                                        "journal"), int(o["trial"]), o["seed"])
+    node = build_node(node_name, sc, pose)
+    node._seq.update(start["seq"])  # the counters the driver had used before on_start
+    produced: dict[str, list[tuple[int, bytes]]] = {}
+
+    def emit(outs: Any, t: int) -> None:
+        for key, msg in outs or []:
+            produced.setdefault(key, []).append((t, encode(msg)))
+
+    n_in = skipped = 0
+    for e in entries:
+        if e.kind == "start":
+            emit(node.on_start(e.now_ns), e.now_ns)
+        elif e.kind == "timer":
+            emit(node.on_timer(e.name, e.now_ns), e.now_ns)
+        elif e.kind == "message":
+            raw = payloads.get((e.name, e.seq & 0xFFFFFFFF)) if e.seq >= 0 else None
+            if raw is None:
+                skipped += 1  # altered in flight, or not in the log
+                continue
+            n_in += 1
+            emit(node.on_message(e.name, decode(raw), e.now_ns), e.now_ns)
+        elif e.kind == "peer":
+            emit(node.on_peer(e.name, bool(e.seq), e.now_ns), e.now_ns)
+        elif e.kind == "param":
+            node.on_param(e.name, parse_value(e.value))
+        elif e.kind == "stop":
+            emit(node.on_stop(e.now_ns), e.now_ns)
+    ordered = {k: [(t, d) for _, t, d in sorted(v)] for k, v in recorded.items()}
+    return ResimReport(node_name, n_in, sum(len(v) for v in produced.values()), skipped,
+                       _compare(ordered, produced, times=False, t0_ns=t0_ns or 0))

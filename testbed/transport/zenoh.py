@@ -36,9 +36,11 @@ from testbed.impair import LinkTable, profile_from_dict
 from testbed.messages import (
     Heartbeat,
     ImpairmentUpdate,
+    JournalEntry,
     LinkDecision,
     LinkDecisions,
     LinkStats,
+    NodeJournal,
     ParamUpdate,
     RunEvent,
 )
@@ -187,8 +189,9 @@ class ZenohRunner:
     DECISIONS_PERIOD_NS = 100_000_000
 
     def __init__(self, node: Node, session: zenoh.Session, links: LinkTable, run_id: str,
-                 clock: Callable[[], int] = time.time_ns) -> None:
+                 clock: Callable[[], int] = time.time_ns, origin: str = "") -> None:
         self.node = node
+        self.origin = origin  # how the node was built (JSON), for resim: see journal
         self.session = session
         self.links = links
         self.run_id = run_id
@@ -209,6 +212,8 @@ class ZenohRunner:
         # tuples on the hot path, LinkDecision objects built when a batch is sent
         self._decisions: list[tuple[int, int, str, str, int, str, float]] = []
         self._decision_seq: dict[str, int] = {}
+        # every call into the node with the time it was given, for an exact resim
+        self._journal: list[tuple[str, int, str, int, str]] = []
         self._cur_seq = -1
         links.hook = self._on_decision
         for lk in links.links.values():
@@ -278,7 +283,9 @@ class ZenohRunner:
             self._peer(peer, alive)
 
     def _peer(self, peer: str, alive: bool) -> None:
-        self._put(self.node.on_peer(peer, alive, self.clock()))
+        now = self.clock()
+        self._journal.append(("peer", now, peer, int(alive), ""))
+        self._put(self.node.on_peer(peer, alive, now))
 
     def _apply_update(self, payload: bytes) -> None:
         try:
@@ -306,7 +313,9 @@ class ZenohRunner:
             upd = decode(payload)
             if not isinstance(upd, ParamUpdate):
                 raise DecodeError(f"expected ParamUpdate, got {type(upd).__name__}")
-            applied = self.node.on_param(upd.key, parse_value(upd.value_toml))
+            value = parse_value(upd.value_toml)
+            self._journal.append(("param", self.clock(), upd.key, 0, upd.value_toml))
+            applied = self.node.on_param(upd.key, value)
         except (DecodeError, ConfigError) as exc:
             self.node.note_decode_error(keys.admin_set(self.run_id), exc)
             return
@@ -348,22 +357,31 @@ class ZenohRunner:
         self._decision_seq[link] = n + 1
         self._decisions.append((now_ns, n, link, key, self._cur_seq, action, delay_s))
 
-    def _flush_decisions(self, now_ns: int) -> None:
+    def _flush_records(self, now_ns: int) -> None:
         if self._decisions:
             key = keys.decisions(self.run_id, self.node.name)
             batch = LinkDecisions(now_ns, self.node.next_seq(key), self.node.name,
                                   tuple(LinkDecision(*d, -1) for d in self._decisions))
             self._decisions = []
             self._put([(key, batch)])
+        if self._journal:
+            key = keys.journal(self.run_id, self.node.name)
+            journal = NodeJournal(now_ns, self.node.next_seq(key), self.node.name,
+                                  tuple(JournalEntry(*e) for e in self._journal))
+            self._journal = []
+            self._put([(key, journal)])
 
     def _deliver(self, key: str, data: bytes, msg: Any, now_ns: int) -> None:
+        seq = int(getattr(msg, "seq", -1))
         if msg is None:  # a corrupted copy, or a payload that did not decode
             try:
                 msg = decode(data)
             except DecodeError as exc:
                 self.node.note_decode_error(key, exc)
                 return
+            seq = -1  # not the message the log holds
         self.messages_in += 1
+        self._journal.append(("message", now_ns, key, seq, ""))
         self._put(self.node.on_message(key, msg, now_ns))
 
     def _deliver_due(self, now: int) -> None:
@@ -389,6 +407,9 @@ class ZenohRunner:
                 heapq.heappush(timers, (now + t.phase_ns, i, t))
             next_stats = now + self.STATS_PERIOD_NS
             next_decisions = now + self.DECISIONS_PERIOD_NS
+            # the start entry: how to build the node and its publish counters so far
+            self._journal.append(("start", now, "", 0, json.dumps(
+                {"origin": json.loads(self.origin or "{}"), "seq": dict(self.node._seq)})))
             self._put(self.node.on_start(now))
             self._live = True
             for fn, args in self._backlog:  # what arrived while declaring, in order
@@ -403,7 +424,9 @@ class ZenohRunner:
                         # a late loop catches up tick by tick (no tick is skipped), but each
                         # tick sees the real time: stamps say when content was computed
                         heapq.heappush(timers, (due + t.period_ns, i, t))
-                        self._put(self.node.on_timer(t.name, max(due, self.clock())))
+                        t_now = max(due, self.clock())
+                        self._journal.append(("timer", t_now, t.name, 0, ""))
+                        self._put(self.node.on_timer(t.name, t_now))
                     self._deliver_due(self.clock())
                     if now >= next_stats:
                         next_stats += self.STATS_PERIOD_NS
@@ -411,7 +434,7 @@ class ZenohRunner:
                             self._put(self._stats(now))
                     if now >= next_decisions:
                         next_decisions = now + self.DECISIONS_PERIOD_NS
-                        self._flush_decisions(now)
+                        self._flush_records(now)
                     self._deadline_ns = min(timers[0][0] if timers else next_decisions,
                                             self._pending[0][0] if self._pending else next_decisions,
                                             next_decisions)
@@ -423,8 +446,10 @@ class ZenohRunner:
             with self._lock:
                 self._live, self._stopped = False, True  # callbacks from here return at once
                 try:
-                    self._put(self.node.on_stop(self.clock()))
-                    self._flush_decisions(self.clock())
+                    now = self.clock()
+                    self._journal.append(("stop", now, "", 0, ""))
+                    self._put(self.node.on_stop(now))
+                    self._flush_records(self.clock())
                 except Exception:  # never block shutdown on a final publish
                     log.exception("%s: on_stop failed", self.node.name)
             for d in self._declared:  # outside the lock: undeclaring waits for callbacks
@@ -434,10 +459,11 @@ class ZenohRunner:
                     pass
 
 
-def run_node(node: Node, za: ZenohArgs, links: LinkTable, run_id: str) -> ZenohRunner:
+def run_node(node: Node, za: ZenohArgs, links: LinkTable, run_id: str,
+             origin: str = "") -> ZenohRunner:
     """Open a session, run ``node`` until SIGINT/SIGTERM, close the session."""
     with open_session(za) as session:
-        runner = ZenohRunner(node, session, links, run_id)
+        runner = ZenohRunner(node, session, links, run_id, origin=origin)
         runner.run()
         return runner
 

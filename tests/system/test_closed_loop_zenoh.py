@@ -141,3 +141,22 @@ def test_controller_holds_when_the_tracker_is_killed(tmp_path):
     assert detect_s < 0.5  # liveliness: well before the 1 s staleness limit
     assert any("tracker" in s.hold_reason for t, s in after if s.holding)
     assert held_cmds and all(c.v_mps == 0.0 and c.omega_radps == 0.0 for c in held_cmds)
+
+
+@pytest.mark.parametrize("node", ["controller", "robot_1", "tracker", "plant"])
+def test_resim_of_a_zenoh_log_is_bit_identical(trial, node):
+    from testbed.resim import resim
+
+    rep = resim(trial.mcap.read_bytes(), node)
+    assert rep.outputs > 100 and rep.inputs > 10
+    bad = {k: d for k, d in rep.keys.items() if d.identical != d.compared or d.missing}
+    assert rep.identical, bad
+
+
+def test_resim_of_a_zenoh_log_reports_a_changed_gain(trial):
+    from testbed.resim import resim
+
+    rep = resim(trial.mcap.read_bytes(), "controller", ["controller.path.k_ct=0.5"])
+    assert not rep.identical
+    cmd = rep.keys[keys.cmd("paper-t1", 1)]
+    assert cmd.compared > 100 and cmd.identical < cmd.compared and cmd.first_diff_s is not None
