@@ -36,6 +36,15 @@ def ours(n: int, steps: int) -> float:
     return steps / (time.perf_counter() - t0)
 
 
+def world_only(n: int, steps: int) -> float:
+    """The plant's physics with its drive model and friction law, no sensing or messages."""
+    world = node_for(n).world
+    t0 = time.perf_counter()
+    for _ in range(steps):
+        world.step()
+    return steps / (time.perf_counter() - t0)
+
+
 def bare(n: int, steps: int) -> float:
     space = node_for(n).world.space
     dt = 1.0 / 240.0
@@ -48,9 +57,12 @@ def bare(n: int, steps: int) -> float:
 def main() -> None:
     for n, steps in ((2, 20000), (20, 5000)):
         b = bare(n, steps)
+        w = world_only(n, steps)
         a = ours(n, steps)
         print(f"1 box + {n:2d} robots: ours {a:8.0f} steps/s (real-time factor {a / 240:6.1f} at "
               f"240 Hz), bare pymunk {b:8.0f} steps/s, ratio {a / b:.2f} (goal >= 0.8)")
+        print(f"    per step: bare {1e6 / b:5.1f} us, + drive model and friction "
+              f"{1e6 / w - 1e6 / b:5.1f} us, + sensing and messages {1e6 / a - 1e6 / w:5.1f} us")
 
 
 if __name__ == "__main__":

@@ -32,12 +32,12 @@ class McapLog:
     """Append messages to an MCAP stream."""
 
     def __init__(self, stream: IO[bytes], metadata: dict[str, str] | None = None,
-                 chunk_size: int = 256 * 1024) -> None:
+                 chunk_size: int = 256 * 1024, seq_start: dict[str, int] | None = None) -> None:
         self.writer = Writer(stream, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self.writer.start(profile=PROFILE, library="testbed")
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
-        self._seq: dict[str, int] = {}
+        self._seq: dict[str, int] = dict(seq_start or {})  # a split file continues the numbering
         self.count = 0
         self.counts: dict[str, int] = {}
         if metadata:
@@ -74,6 +74,9 @@ class McapLog:
         self.write(topic, payload if payload is not None else encode(msg), schema_name(msg),
                    log_time_ns, int(getattr(msg, "stamp_ns", log_time_ns)),
                    int(getattr(msg, "seq", 0)), publisher)
+
+    def seq_counters(self) -> dict[str, int]:
+        return dict(self._seq)
 
     def next_seq(self, topic: str) -> int:
         n = self._seq.get(topic, 0)

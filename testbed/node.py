@@ -57,6 +57,13 @@ class Node:
         self._seq[key] = n + 1
         return n
 
+    def seq_counters(self) -> dict[str, int]:
+        """The publish counters so far (a driver journals them; resim restores them)."""
+        return dict(self._seq)
+
+    def restore_seq_counters(self, counters: dict[str, int]) -> None:
+        self._seq.update(counters)
+
     def note_decode_error(self, key: str, exc: Exception) -> None:
         """Count a malformed payload; log the first ten, then every thousandth."""
         self.decode_errors += 1

@@ -75,17 +75,15 @@ class _Files:
         self.out, self.md, self.o = Path(out_path), md, o
         self.split = o.split_s > 0 or o.split_mb > 0
         self.paths: list[str] = []
-        self._f: Any = None
-        self._open()
+        self._open({})
 
-    def _open(self) -> None:
-        seq = self.log._seq if self._f else {}  # event numbering continues across files
-        path = self.out.with_name(f"{self.out.stem}_{len(self.paths):03d}{self.out.suffix}") \
-            if self.split else self.out
+    def _open(self, seq: dict[str, int]) -> None:
+        k = len(self.paths)
+        path = self.out.with_name(f"{self.out.stem}_{k:03d}{self.out.suffix}") if self.split \
+            else self.out
+        md = {**self.md, "split_index": str(k)} if self.split else self.md
         self._f = open(path, "wb")
-        self.log = McapLog(self._f, {**self.md, "split_index": str(len(self.paths))}
-                           if self.split else self.md)
-        self.log._seq = dict(seq)
+        self.log = McapLog(self._f, md, seq_start=seq)  # event numbering continues
         self.paths.append(str(path))
         self._opened = time.monotonic()
 
@@ -95,8 +93,9 @@ class _Files:
             return
         if (o.split_s > 0 and time.monotonic() - self._opened >= o.split_s) or \
                 (o.split_mb > 0 and self._f.tell() >= o.split_mb * 1e6):
+            seq = self.log.seq_counters()
             self.close()
-            self._open()
+            self._open(seq)
 
     def close(self) -> None:
         self.log.close()

@@ -189,7 +189,7 @@ def _resim_journal(data: bytes, node_name: str, overrides: list[str] | None) -> 
     sc, pose = for_trial(parse_scenario(o["scenario"], list(o["overrides"]) + list(overrides or []),
                                         "journal"), int(o["trial"]), o["seed"])
     node = build_node(node_name, sc, pose)
-    node._seq.update(start["seq"])  # the counters the driver had used before on_start
+    node.restore_seq_counters(start["seq"])  # what the driver had used before on_start
     produced: dict[str, list[tuple[int, bytes]]] = {}
 
     def emit(outs: Any, t: int) -> None:

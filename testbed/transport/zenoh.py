@@ -186,7 +186,7 @@ class ZenohRunner:
     """
 
     STATS_PERIOD_NS = 1_000_000_000
-    DECISIONS_PERIOD_NS = 100_000_000
+    RECORDS_PERIOD_NS = 100_000_000  # decisions and journal, in batches
 
     def __init__(self, node: Node, session: zenoh.Session, links: LinkTable, run_id: str,
                  clock: Callable[[], int] = time.time_ns, origin: str = "") -> None:
@@ -258,13 +258,15 @@ class ZenohRunner:
         arrival = time.time_ns()
         att = sample.attachment
         sender = att.to_bytes().decode("utf-8", "replace") if att is not None else "?"
-        key, payload = str(sample.key_expr), sample.payload.to_bytes()
+        self._handle(self._take, arrival, str(sample.key_expr), sample.payload.to_bytes(), sender)
+
+    def _handle(self, fn: Callable[..., None], *args: Any) -> None:
+        """Run ``fn`` under the lock; before ``on_start`` keep it for later, after stop drop it."""
         with self._lock:
-            if not self._live:
-                if not self._stopped:
-                    self._backlog.append((self._take, (arrival, key, payload, sender)))
-                return
-            self._take(arrival, key, payload, sender)
+            if self._live:
+                fn(*args)
+            elif not self._stopped:
+                self._backlog.append((fn, args))
 
     def _take(self, arrival: int, key: str, payload: bytes, sender: str) -> None:
         self._arrive(arrival, key, payload, sender)
@@ -274,13 +276,7 @@ class ZenohRunner:
 
     def _on_liveliness(self, sample: zenoh.Sample) -> None:
         peer = str(sample.key_expr).rsplit("/", 1)[-1]
-        alive = sample.kind == zenoh.SampleKind.PUT
-        with self._lock:
-            if not self._live:
-                if not self._stopped:
-                    self._backlog.append((self._peer, (peer, alive)))
-                return
-            self._peer(peer, alive)
+        self._handle(self._peer, peer, sample.kind == zenoh.SampleKind.PUT)
 
     def _peer(self, peer: str, alive: bool) -> None:
         now = self.clock()
@@ -372,14 +368,13 @@ class ZenohRunner:
             self._put([(key, journal)])
 
     def _deliver(self, key: str, data: bytes, msg: Any, now_ns: int) -> None:
-        seq = int(getattr(msg, "seq", -1))
+        seq = int(getattr(msg, "seq", -1))  # -1: not the bytes the log holds
         if msg is None:  # a corrupted copy, or a payload that did not decode
             try:
                 msg = decode(data)
             except DecodeError as exc:
                 self.node.note_decode_error(key, exc)
                 return
-            seq = -1  # not the message the log holds
         self.messages_in += 1
         self._journal.append(("message", now_ns, key, seq, ""))
         self._put(self.node.on_message(key, msg, now_ns))
@@ -400,16 +395,16 @@ class ZenohRunner:
             self._declare()
             ev_key = keys.events(self.run_id, self.node.name)
             for off in offsets:
-                self._put([(ev_key, RunEvent(time.time_ns(), self.node.next_seq(ev_key), "clock",
+                self._put([(ev_key, RunEvent(self.clock(), self.node.next_seq(ev_key), "clock",
                                              off.detail()))])
             now = self.clock()
             for i, t in enumerate(self.node.timers()):
                 heapq.heappush(timers, (now + t.phase_ns, i, t))
             next_stats = now + self.STATS_PERIOD_NS
-            next_decisions = now + self.DECISIONS_PERIOD_NS
+            next_flush = now + self.RECORDS_PERIOD_NS
             # the start entry: how to build the node and its publish counters so far
             self._journal.append(("start", now, "", 0, json.dumps(
-                {"origin": json.loads(self.origin or "{}"), "seq": dict(self.node._seq)})))
+                {"origin": json.loads(self.origin or "{}"), "seq": self.node.seq_counters()})))
             self._put(self.node.on_start(now))
             self._live = True
             for fn, args in self._backlog:  # what arrived while declaring, in order
@@ -432,12 +427,12 @@ class ZenohRunner:
                         next_stats += self.STATS_PERIOD_NS
                         if self.links.links:
                             self._put(self._stats(now))
-                    if now >= next_decisions:
-                        next_decisions = now + self.DECISIONS_PERIOD_NS
+                    if now >= next_flush:
+                        next_flush = now + self.RECORDS_PERIOD_NS
                         self._flush_records(now)
-                    self._deadline_ns = min(timers[0][0] if timers else next_decisions,
-                                            self._pending[0][0] if self._pending else next_decisions,
-                                            next_decisions)
+                    self._deadline_ns = min(timers[0][0] if timers else next_flush,
+                                            self._pending[0][0] if self._pending else next_flush,
+                                            next_flush)
                     self._wake.clear()
                     timeout = (self._deadline_ns - self.clock()) * 1e-9
                 if timeout > 0:

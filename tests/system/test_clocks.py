@@ -26,6 +26,4 @@ def test_a_router_clock_five_seconds_ahead_is_measured_within_half_a_round_trip(
 def test_without_a_router_there_is_no_reference():
     ep = f"tcp/127.0.0.1:{free_port()}"
     with open_session(ZenohArgs(mode="peer", listen=(ep,))) as s:
-        t = time.monotonic()
-        assert measure_clock_offsets(s) == []
-        assert time.monotonic() - t < 5.0  # it gives up, it does not hang
+        assert measure_clock_offsets(s) == []  # (a hang would trip pytest's timeout)

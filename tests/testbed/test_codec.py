@@ -36,8 +36,11 @@ def strategy_for(tp):
 @settings(max_examples=60)
 @given(data=st.data())
 def test_round_trip_every_message_type(name, data):
+    from testbed.codec import _FAST
+
     msg = data.draw(strategy_for(MESSAGE_TYPES[name][0]))
     assert decode(encode(msg)) == msg
+    assert _FAST[name](msgpack.unpackb(encode(msg))[2]) == msg  # valid input takes the fast path
 
 
 @settings(max_examples=3000)
