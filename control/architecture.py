@@ -3,7 +3,9 @@ cluster controller -> inverse Jacobian -> robot-level laws.
 
 Inputs are estimates (world frame) and measured plate forces; outputs are
 everything a status message reports plus one unicycle command per robot.
-No assumption of two robots lives here: sizes come from the ``Cluster``.
+No assumption of two robots lives here: sizes come from the ``Cluster``, and an
+N-robot formation on any faces (:class:`control.formation.Formation`) runs the same
+laws in its push frame {P}.
 """
 
 from __future__ import annotations
@@ -14,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from control.cluster import Cluster, cluster_force, robot_forces_from_plates
+from control.formation import Formation, push_frame
 from control.geometry import Array, to_frame
 from control.hybrid import (
     HybridOutput,
@@ -83,7 +86,8 @@ def robots_in_object_frame(robots_world: list[tuple[float, float, float]],
     return r
 
 
-def box_torque(r_obj: Array, forces_n: Array, reach_m: float) -> float:
+def box_torque(r_obj: Array, forces_n: Array, reach_m: float,
+               normals_rad: tuple[float, ...] | None = None) -> float:
     """Eq. (14a): T_O = -sum_i F_i (y_i + h sin theta_i) [N m], the plates' torque about
     the box's centre: each plate pushes along the face normal (+x of {O}) at the height
     of its hinge, h ahead of the robot's centre (x_i, y_i, theta_i in {O}).
@@ -94,13 +98,24 @@ def box_torque(r_obj: Array, forces_n: Array, reach_m: float) -> float:
     rigid velocity's direction, their hinges with them, and the difference
     -(F_1 + F_2) (y_c + h sin theta) is a torque the box never gets.
 
+    ``normals_rad``: plates pushing along other directions (a formation on several
+    faces, in its push frame): T_O = sum_i F_i (x_hi sin n_i - y_hi cos n_i), the hinge
+    (x_hi, y_hi) crossed with the push; None: every n_i = 0, the formula above.
+
     >>> r = np.array([-0.7, 0.6, 0.0, -0.7, -0.4, -0.2])   # y_c = 0.1, robot 2 turned
     >>> round(box_torque(r, np.array([30.0, 50.0]), 0.35), 3)   # eq. (14): 10 N m about y_c
     5.477
     """
     t = 0.0
     for i, f in enumerate(forces_n):
-        t -= float(f) * (float(r_obj[3 * i + 1]) + reach_m * math.sin(float(r_obj[3 * i + 2])))
+        th = float(r_obj[3 * i + 2])
+        y_h = float(r_obj[3 * i + 1]) + reach_m * math.sin(th)
+        if normals_rad is None:
+            t -= float(f) * y_h
+        else:
+            x_h = float(r_obj[3 * i]) + reach_m * math.cos(th)
+            n = normals_rad[i]
+            t += float(f) * (x_h * math.sin(n) - y_h * math.cos(n))
     return t
 
 
@@ -147,20 +162,29 @@ def _ride_the_turn(cluster: Cluster, hout: HybridOutput, r_obj: Array, kappa_1pm
 def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state: HybridState,
                       box_world: tuple[float, float, float], box_vel_world: tuple[float, float, float],
                       robots_world: list[tuple[float, float, float]], plate_forces_n: Array,
-                      dt_s: float) -> tuple[ArchitectureState, TickOutput]:
+                      dt_s: float, formation: Formation | None = None
+                      ) -> tuple[ArchitectureState, TickOutput]:
     """One controller tick.
 
     ``box_world`` = (x, y, heading), ``box_vel_world`` = (vx, vy, omega);
     ``plate_forces_n`` are the robots' measured plate forces, each acting
     along the box face normal (+x of {O}: the hinge keeps the plate flat on
     the face). ``state``: the last tick's (an :class:`ArchitectureState`), or a bare
-    :class:`HybridState` for the first.
+    :class:`HybridState` for the first. ``formation``: where the robots push (None: the
+    paper's, two plates on the rear face at ``p.c_d``); poses, c, r_dot and the cluster
+    vectors are then in its push frame {P} (the path law steers {P}'s x axis along the
+    path), and the gains must have the cluster's 3 N entries
+    (:func:`control.formation.spread_gains`).
     """
+    fm = formation if formation is not None else Formation()
     s_prev = state.progress_m if isinstance(state, ArchitectureState) else None
-    pout = path_control(path, box_world[0], box_world[1], box_world[2], p.path, s_prev)
-    r_obj = robots_in_object_frame(robots_world, box_world)
+    box_p = push_frame(box_world, fm.direction_rad)
+    pout = path_control(path, box_p[0], box_p[1], box_p[2], p.path, s_prev)
+    r_obj = robots_in_object_frame(robots_world, box_p)
     c = cluster.forward(r_obj)
-    c_d = np.array(p.c_d, dtype=float)
+    c_d = np.array(p.c_d if fm.c_d is None else fm.c_d, dtype=float)
+    if len(state.integral) != cluster.dof:  # a first tick's bare state, or a new formation
+        state = ArchitectureState(np.zeros(cluster.dof), s_prev)
     curved = p.path.law == "curvature"
     if curved and pout.curvature_1pm != 0.0:  # (2d): each phi_i set point, the last n entries
         n0 = cluster.dof - cluster.n_robots
@@ -171,26 +195,27 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
     c_d[forced] = c[forced]  # force-controlled dimensions have no pose set point
     tau_d = desired_cluster_force(pout.tau, cluster.dof)
     f = robot_forces_from_plates(np.asarray(plate_forces_n, dtype=float),
-                                 np.zeros(cluster.n_robots))
+                                 np.asarray(fm.normals_rad, dtype=float))
     jinv = cluster.jacobian_inverse(c)  # once per tick: eqs. (10) and (14) share it
     tau_m = cluster_force(cluster, c, f, jinv)
     if curved:  # (14a): the torque the box gets, about its own centre
-        tau_m[2] = box_torque(r_obj, np.asarray(plate_forces_n, dtype=float), p.plate_reach_m)
+        tau_m[2] = box_torque(r_obj, np.asarray(plate_forces_n, dtype=float), p.plate_reach_m,
+                              None if fm.square else fm.normals_rad)
     cdot_rigid = np.zeros(cluster.dof)
     if p.hybrid.object_motion_ff:
-        ch, sh = math.cos(box_world[2]), math.sin(box_world[2])
+        ch, sh = math.cos(box_p[2]), math.sin(box_p[2])
         v_obj = np.array([ch * box_vel_world[0] + sh * box_vel_world[1],
                           -sh * box_vel_world[0] + ch * box_vel_world[1]])
         cdot_rigid = rigid_cluster_velocity(cluster, r_obj, v_obj, box_vel_world[2])
     hstate, hout = hybrid_step(p.hybrid, state, cluster.angular, c, c_d, tau_d, tau_m,
-                               cdot_rigid, dt_s)
+                               cdot_rigid, dt_s, 0.0 if fm.c_d is None else fm.c_d[2])
     if curved and pout.curvature_1pm != 0.0:
         hout = _ride_the_turn(cluster, hout, r_obj, pout.curvature_1pm, p.hybrid.selection)
     if curved and p.hybrid.selection[2] == 0.0:
         hout = _turn_rate_feed_forward(hout, pout.curvature_1pm, p.hybrid.theta_rate_max_radps)
     if pout.done:
         hout = HybridOutput(hout.cdot_f, hout.cdot_p, np.zeros(cluster.dof))
-    rdot = robot_velocities_world(cluster, c, hout.cdot_cmd, box_world[2], jinv)
+    rdot = robot_velocities_world(cluster, c, hout.cdot_cmd, box_p[2], jinv)
     cmds = [robot_level(rdot[3 * i], rdot[3 * i + 1], robots_world[i][2], p.robot,
                         rdot[3 * i + 2]) for i in range(cluster.n_robots)]
     if pout.done:

@@ -64,9 +64,12 @@ class HybridParams:
     object_motion_ff: bool = True
 
     def __post_init__(self) -> None:
+        # 6 for the paper's two robots; 3 N for N (control.formation.spread_gains)
+        n = len(self.selection)
         for name in ("kp_force", "kff", "kp_pos", "ki_pos", "selection", "pos_rate_max"):
-            if len(getattr(self, name)) != 6:
-                raise ValueError(f"{name} needs 6 values (one per cluster dimension)")
+            if len(getattr(self, name)) != n or n < 6 or n % 3:
+                raise ValueError(f"{name} needs 6 values (one per cluster dimension of two "
+                                 "robots; 3 N for N), as many as selection")
         if any(s not in (0.0, 1.0) for s in self.selection):
             raise ValueError("selection entries must be 0 (force) or 1 (position)")
 
@@ -199,8 +202,11 @@ def rigid_cluster_velocity(cluster: Cluster, r_object: Array, v_object_mps: Arra
 
 def hybrid_step(p: HybridParams, state: HybridState, angular: tuple[bool, ...], c: Array,
                 c_d: Array, tau_d: Array, tau_m: Array, cdot_rigid: Array,
-                dt_s: float) -> tuple[HybridState, HybridOutput]:
+                dt_s: float, theta_c_ref_rad: float = 0.0) -> tuple[HybridState, HybridOutput]:
     """One tick of the hybrid controller: eqs. (16), (17), (18) and the conditioner.
+
+    ``theta_c_ref_rad``: the formation angle the conditioner's bound is taken about (its
+    planned theta_c; 0 for the paper's robots square behind the face).
 
     With S = I only position terms pass; with S = 0 only force terms pass:
 
@@ -213,7 +219,7 @@ def hybrid_step(p: HybridParams, state: HybridState, angular: tuple[bool, ...], 
     """
     s, s_prime = selection_matrices(p.selection)
     cdot_f = condition_theta_rate(force_law(tau_d, tau_m, np.array(p.kp_force), np.array(p.kff)),
-                                  p.theta_rate_max_radps, float(c[2]), p.theta_c_max_rad,
+                                  p.theta_rate_max_radps, float(c[2]) - theta_c_ref_rad, p.theta_c_max_rad,
                                   p.theta_c_restore_per_s)
     cdot_p = position_law(c_d, c, np.array(p.kp_pos), angular)
     integral = state.integral

@@ -33,7 +33,8 @@ from typing import Any
 import numpy as np
 
 from control.architecture import ArchitectureState, architecture_tick, robots_in_object_frame
-from control.cluster import SingularConfigurationError, TwoRobotCluster
+from control.cluster import SingularConfigurationError
+from control.formation import spread_gains
 from control.hybrid import HybridState
 from control.progress import StallDetector, StallParams
 from control.robot_level import (
@@ -52,21 +53,16 @@ from testbed.messages import (
     Odometry,
     RunEvent,
     TrackedPose,
-    Vec6,
     VelocityCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
+from testbed.placement import formation_for
 from testbed.scenario import Scenario, build_path
 
-_ZEROS6: Vec6 = (0.0,) * 6  # the cluster vectors of a status while holding
 
-
-def t6(a: Any) -> Vec6:
-    """Six numbers (an array, a tuple) as the status's 6-vector of floats."""
-    x = tuple(float(v) for v in a)
-    if len(x) != 6:
-        raise ValueError(f"expected 6 values, got {len(x)}")
-    return x[0], x[1], x[2], x[3], x[4], x[5]
+def vec(a: Any) -> tuple[float, ...]:
+    """A cluster vector (an array, a tuple) as the status's tuple of floats."""
+    return tuple(float(v) for v in a)
 
 
 def input_age_s(now_ns: int, stamp_ns: int, arrival_ns: int) -> float:
@@ -94,7 +90,12 @@ class ControllerNode(Node):
         if self.cfg.plate_reach_m == 0.0:  # 0: the robot's own, centre to plate hinge (14a)
             self.cfg = replace(self.cfg, plate_reach_m=sc.robot.length_m / 2 + sc.robot.plate_gap_m)
         self.path = build_path(sc.path)
-        self.cluster = TwoRobotCluster()
+        # where the robots push (testbed.placement.formation_for); the paper's two on the
+        # rear face give the laws' numbers of the two-robot code bit for bit
+        self.formation = formation_for(sc)
+        self.cluster = self.formation.cluster()
+        self.cfg = replace(self.cfg, hybrid=spread_gains(self.cfg.hybrid, sc.robots))
+        self.zeros: tuple[float, ...] = (0.0,) * self.cluster.dof  # cluster vectors while held
         self.state = HybridState()
         self.bodies = ["box", *[f"robot_{i}" for i in sc.robot_ids]]
         self.est = {b: self._estimator(b) for b in self.bodies}
@@ -242,8 +243,8 @@ class ControllerNode(Node):
         k = keys.status(self.run)
         finite = tuple(min(a, 1e9) for a in ages)
         out.append((k, ControllerStatus(now_ns, self.next_seq(k), 0.0, 0.0, 0.0, 0.0,
-                                        self.path_done, _ZEROS6, _ZEROS6, _ZEROS6, _ZEROS6, _ZEROS6,
-                                        _ZEROS6, t6(self.cfg.hybrid.selection), (0.0, 0.0, 0.0), True,
+                                        self.path_done, *(self.zeros,) * 6,
+                                        vec(self.cfg.hybrid.selection), (0.0, 0.0, 0.0), True,
                                         reason, finite)))
         return out
 
@@ -345,7 +346,7 @@ class ControllerNode(Node):
             # the controller's table is the laws' parameters (ControllerConfig extends them)
             self.state, out = architecture_tick(self.cluster, self.path, self.cfg, self.state,
                                                 box, self.est["box"].velocity(now_ns), robots,
-                                                forces, 1.0 / self.cfg.rate_hz)
+                                                forces, 1.0 / self.cfg.rate_hz, self.formation)
         except SingularConfigurationError as exc:
             return events + self._hold(now_ns, f"singular: {exc}", ages)
         self.path_done = out.path.done
@@ -360,9 +361,9 @@ class ControllerNode(Node):
         k = keys.status(self.run)
         result.append((k, ControllerStatus(
             now_ns, self.next_seq(k), out.path.e_ct_m, out.path.theta_p_rad, out.path.theta_d_rad,
-            out.path.progress_m, out.path.done, t6(out.tau_d), t6(out.tau_m), t6(out.c),
-            t6(out.c_d), t6(out.hybrid.cdot_f), t6(out.hybrid.cdot_p),
-            t6(self.cfg.hybrid.selection), box, False, "", tuple(ages))))
+            out.path.progress_m, out.path.done, vec(out.tau_d), vec(out.tau_m), vec(out.c),
+            vec(out.c_d), vec(out.hybrid.cdot_f), vec(out.hybrid.cdot_p),
+            vec(self.cfg.hybrid.selection), box, False, "", tuple(ages))))
         return result
 
 

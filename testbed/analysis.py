@@ -30,7 +30,8 @@ from typing import IO, Any
 import numpy as np
 
 from control.architecture import robots_in_object_frame
-from control.cluster import SingularConfigurationError, TwoRobotCluster
+from control.cluster import SingularConfigurationError
+from control.formation import push_frame
 from testbed.mcaplog import read_messages
 from testbed.messages import RunEvent, TruthState
 from testbed.scenario import Scenario, build_path
@@ -127,7 +128,12 @@ class OnlineMetrics:
     def __init__(self, sc: Scenario) -> None:
         self.sc = sc
         self._path = build_path(sc.path)
-        self._cluster = TwoRobotCluster()
+        # the controller's formation (testbed.placement): its cluster gives d and y_c, in its
+        # push frame; the paper's two robots: TwoRobotCluster's numbers exactly
+        from testbed.placement import formation_for
+
+        self._formation = formation_for(sc)
+        self._cluster = self._formation.cluster()
         self._names = [f"robot_{i}" for i in sc.robot_ids]
         self._rows: list[tuple[float, ...]] = []
         self._t0: int | None = None
@@ -148,7 +154,8 @@ class OnlineMetrics:
         self._s_prev = proj.s_m
         try:
             c = self._cluster.forward(robots_in_object_frame(
-                [(by[n].x_m, by[n].y_m, by[n].heading_rad) for n in self._names], pose))
+                [(by[n].x_m, by[n].y_m, by[n].heading_rad) for n in self._names],
+                push_frame(pose, self._formation.direction_rad)))
         except SingularConfigurationError:
             return
         self._rows.append(((ts.stamp_ns - self._t0) * 1e-9, proj.e_ct_m, c[3], c[1], proj.s_m,
@@ -189,7 +196,10 @@ def metrics(s: Series, sc: Scenario, reach_band_m: float = 0.05,
     e = s.e_ct_m
     sign0 = np.sign(e[0])
     hit = np.nonzero((np.abs(e) < reach_band_m) | (np.sign(e) != sign0))[0]
-    d_set = sc.controller.c_d[3]
+    from testbed.placement import formation_for
+
+    fc_d = formation_for(sc).c_d
+    d_set = sc.controller.c_d[3] if fc_d is None else fc_d[3]
     t_reach = mean_e = rms_e = d_off = d_rms = yc_off = nan
     settled = False
     if len(hit):

@@ -12,6 +12,7 @@ reported under that field's dotted key too.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import re
 import tomllib
@@ -262,3 +263,51 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
         else:
             node[parts[-1]] = value
     return out
+
+
+def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``: tables merge key by key, anything else (numbers,
+    strings, arrays, arrays of tables such as ``[[links.rules]]``) is replaced whole.
+
+    >>> merge_tables({"a": {"x": 1, "y": [1]}, "b": 2}, {"a": {"y": [3]}, "c": 4})
+    {'a': {'x': 1, 'y': [3]}, 'b': 2, 'c': 4}
+    """
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = (merge_tables(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict)
+                  else v)
+    return out
+
+
+def _toml_key(k: str) -> str:
+    return k if k and all(ch.isalnum() or ch in "_-" for ch in k) and k.isascii() else json.dumps(k)
+
+
+def toml_value(v: Any) -> str:
+    """One TOML value, tables as inline tables: what a parsed document dumps back to
+    (strings as JSON's escapes, which TOML's basic strings share; floats by repr).
+
+    >>> toml_value({"a": [1.5, float("inf")], "b c": "q\\"", "d": {"e": True}})
+    '{ a = [1.5, inf], "b c" = "q\\\\"", d = { e = true } }'
+    """
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return "nan" if v != v else ("inf" if v == math.inf else "-inf" if v == -math.inf
+                                     else repr(v))
+    if isinstance(v, (int, str)):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return ("{ " + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items())
+                + " }") if v else "{}"
+    raise TypeError(f"not a TOML value: {v!r}")
+
+
+def toml_document(data: dict[str, Any], header: str = "") -> str:
+    """A parsed TOML document written back, one top-level key per line (comments lost:
+    ``header`` becomes a leading comment); ``tomllib.loads`` of it gives ``data``."""
+    lines = [f"# {ln}".rstrip() for ln in header.splitlines()]
+    lines += [f"{_toml_key(k)} = {toml_value(v)}" for k, v in data.items()]
+    return "\n".join(lines) + "\n"

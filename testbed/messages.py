@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 
 from testbed.bounds import LENGTH_KEYS, NUMBER_KEYS
 
-Vec6 = tuple[float, float, float, float, float, float]
+ClusterVec = tuple[float, ...]
+"""A cluster-space vector: 3 N entries for N robots (6 for the paper's two)."""
 XY = tuple[float, float]
 
 I64_MAX = 2**63 - 1
@@ -34,6 +35,7 @@ SPEED_MPS = 10.0  # a Pioneer does 0.7 m/s; vessels and tumbling bodies less tha
 RATE_RADPS = 50.0
 FORCE_N = 1e4  # the plate sensor saturates at a few hundred N
 DURATION_S = 1e6  # delays, queueing included: far beyond any run
+MAX_CLUSTER = 3 * MAX_ROBOTS  # cluster-space entries: 3 per robot
 MAX_BATCH = 8192  # entries per driver batch: ~4 s at 2000/s (one is 0.1 s), fits MAX_BYTES
 
 
@@ -57,8 +59,9 @@ RATE = _range(ge=-RATE_RADPS, le=RATE_RADPS)
 FORCE = _range(ge=-FORCE_N, le=FORCE_N)
 TORQUE = _range(ge=-1e3, le=1e3)  # wheel torques [N m]: a Pioneer's are a few N m
 DURATION = _range(ge=0, le=DURATION_S)
-CLUSTER_FORCE = _range(ge=-1e5, le=1e5)  # cluster-space forces [N] and torques [N m]
-CLUSTER_RATE = _range(ge=-1e3, le=1e3)  # cluster-space rates [m/s], [rad/s]
+CLUSTER_FORCE = _range(ge=-1e5, le=1e5, min_len=6, max_len=MAX_CLUSTER)  # forces [N], torques [N m]
+CLUSTER_RATE = _range(ge=-1e3, le=1e3, min_len=6, max_len=MAX_CLUSTER)  # rates [m/s], [rad/s]
+CLUSTER_POS = _range(ge=-POS_M, le=POS_M, min_len=6, max_len=MAX_CLUSTER)  # [m], [rad]
 
 
 @dataclass(frozen=True, slots=True)
@@ -195,18 +198,20 @@ class ControllerStatus:
     theta_d_rad: float = field(metadata=POS)
     progress_m: float = field(metadata=_range(ge=-1e5, le=1e5))  # a path may wind in the arena
     path_done: bool
-    tau_d: Vec6 = field(metadata=CLUSTER_FORCE)
-    tau_m: Vec6 = field(metadata=CLUSTER_FORCE)
-    c: Vec6 = field(metadata=POS)  # cluster pose: positions [m] and angles [rad]
-    c_d: Vec6 = field(metadata=POS)
-    cdot_f: Vec6 = field(metadata=CLUSTER_RATE)
-    cdot_p: Vec6 = field(metadata=CLUSTER_RATE)
-    selection: Vec6 = field(metadata=_range(ge=0, le=1))
+    # cluster-space vectors, 3 N entries each (x_c, y_c, theta_c, d, shape..., phi_1..phi_N;
+    # control.cluster_n), in the formation's push frame {P} ({O} for the paper's push)
+    tau_d: ClusterVec = field(metadata=CLUSTER_FORCE)
+    tau_m: ClusterVec = field(metadata=CLUSTER_FORCE)
+    c: ClusterVec = field(metadata=CLUSTER_POS)  # cluster pose: positions [m] and angles [rad]
+    c_d: ClusterVec = field(metadata=CLUSTER_POS)
+    cdot_f: ClusterVec = field(metadata=CLUSTER_RATE)
+    cdot_p: ClusterVec = field(metadata=CLUSTER_RATE)
+    selection: ClusterVec = field(metadata=_range(ge=0, le=1, min_len=6, max_len=MAX_CLUSTER))
     box_world: tuple[float, float, float] = field(metadata=POS)  # x, y, heading
     holding: bool
     hold_reason: str
     # ages never < 0 (a stamp ahead counts from arrival); an input never seen is 1e9 s old
-    input_ages_s: tuple[float, ...] = field(metadata=_range(ge=0, le=1e9, max_len=64))
+    input_ages_s: tuple[float, ...] = field(metadata=_range(ge=0, le=1e9, max_len=2 * MAX_ROBOTS + 2))
 
 
 @dataclass(frozen=True, slots=True)

@@ -18,7 +18,7 @@ from importlib import metadata
 
 from testbed.config import ConfigError
 from testbed.node import Node
-from testbed.scenario import Scenario, object_kind
+from testbed.scenario import Scenario
 
 NodeFactory = Callable[[Scenario, tuple[float, float, float], int | None], Node]
 GROUP = "testbed.nodes"
@@ -85,25 +85,32 @@ def factory_for(spec: str, where: str = "module") -> NodeFactory:
 
 
 def check_builtin_controller(sc: Scenario) -> None:
-    """The built-in controller pushes the paper's way: two robots behind the [box]
-    (issue 13: the plant, the tracker and the robot agents take any object and N robots;
-    the controller's N-robot laws are not wired in yet). Anything else fails at load,
-    naming the key, instead of mid-run."""
+    """What the built-in controller cannot drive fails at load, naming the key, instead
+    of mid-run: it pushes ground robots already placed at their contacts (the approach
+    task is not wired in), N robots on the faces ``placement`` gives; the dynamic
+    controller and contact recovery only the paper's two robots on the rear face."""
     if sc.controller.module not in ("", BUILTIN["controller"]):
         return
     if sc.plant.kind != "ground":
         raise ConfigError(f"plant.kind: the controller drives ground robots (the boats' "
                           f"closed loop is not in yet), got {sc.plant.kind!r}")
-    if sc.robots != 2:
-        raise ConfigError(f"robots: the controller pushes with 2 robots, got {sc.robots} "
-                          "(other counts run with the plant, tracker and robot agents only)")
-    if sc.object is not None:
-        raise ConfigError(f"object.kind: the controller pushes the [box] rectangle, got "
-                          f"{object_kind(sc.object)!r}")
-    if sc.placement.mode != "paper":
-        raise ConfigError("placement.mode: the controller starts with both plates on the "
-                          "box's rear face at its c_d (its approach task and set-point "
-                          f"optimiser are not wired in), got {sc.placement.mode!r}")
+    mode = sc.placement.mode
+    if mode == "scattered":
+        raise ConfigError("placement.mode: the controller starts with the plates at their "
+                          "contacts (its approach task is not wired in), got 'scattered'")
+    if sc.robots < 2:
+        raise ConfigError(f"robots: a cluster needs at least 2 robots, got {sc.robots}")
+    n6 = len(sc.controller.hybrid.selection)
+    if n6 not in (6, 3 * sc.robots):
+        raise ConfigError(f"controller.hybrid.selection: expected 6 values (spread over the "
+                          f"cluster) or 3 x robots = {3 * sc.robots}, got {n6}")
+    paper = mode == "paper" and sc.object is None
+    if sc.controller.kind == "dynamic" and not paper:
+        raise ConfigError("controller.kind: the dynamic controller drives the paper's two "
+                          "robots behind the [box]; expected \"kinematic\" here")
+    if sc.controller.contact.enabled and not paper:
+        raise ConfigError("controller.contact.enabled: contact recovery knows the paper's "
+                          "rear-face slots only; expected false here")
 
 
 def check_scenario(sc: Scenario) -> None:

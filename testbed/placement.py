@@ -26,6 +26,10 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
+import numpy as np
+
+from control.formation import Formation, formation_from_poses, to_push_frame
+from control.geometry import wrap_angle
 from control.setpoints import (
     ConvexObject,
     InfeasiblePushError,
@@ -102,8 +106,13 @@ def _problem(spec: ObjectSpec, robot: RobotConfig, robots: int, placement: Place
     mu_k = math.fsum(rs.mu_kinetic * rs.mass_kg for rs in parts) / mass
     demand = demand_for_path(obj, mass, mu_k, kappa_1pm, torque_margin_nm=placement.torque_margin_nm,
                              gravity_mps2=gravity_mps2, direction_rad=placement.direction_rad)
+    margin = placement.corner_margin_m
+    if margin and margin < robot.plate_width_m / 2:
+        raise ConfigError(f"placement.corner_margin_m: expected 0 or at least half the plate "
+                          f"width ({robot.plate_width_m / 2} m), got {margin!r}")
     params = SetpointParams(plate_width_m=robot.plate_width_m, robot_width_m=robot.width_m,
-                            standoff_m=standoff_m(robot) + START_GAP_M)
+                            standoff_m=standoff_m(robot) + START_GAP_M,
+                            corner_margin_m=margin or None)
     return PushProblem(obj, demand, (traction_n(robot, gravity_mps2),) * robots, params)
 
 
@@ -127,6 +136,36 @@ def plan_for(sc: Scenario) -> SetpointPlan:
     """The optimiser's contacts and robot poses in {O} for the scenario (robot id k + 1 is
     ``plan.robots[j] == k``'s pose ``plan.robot_poses[3 j: 3 j + 3]``)."""
     return _plan(push_problem(sc))
+
+
+def formation_for(sc: Scenario) -> Formation:
+    """Where the controller's cluster pushes (:class:`control.formation.Formation`), robot
+    ids in order: the paper's two on the rear face at ``controller.c_d`` ({P} = {O}, the
+    laws exactly as before); the optimiser's contacts (``"optimised"``, and
+    ``"scattered"`` once the robots have reached them); the ``[[robot_start]]`` poses in
+    {O} (``"explicit"``), each plate pushing along its robot's heading. {P}'s origin is
+    the tracked body's centre of mass (part a's, for a hinged object)."""
+    mode, n = sc.placement.mode, sc.robots
+    if mode == "paper":
+        return Formation((0.0,) * n)
+    direction = sc.placement.direction_rad
+    if mode == "explicit":
+        if sc.placement.frame != "object":
+            raise ConfigError("placement.frame: the controller's formation is the start in the "
+                              f"object frame; expected \"object\", got {sc.placement.frame!r}")
+        local = [(p.x_m, p.y_m, p.heading_rad) for p in sc.robot_start]
+        normals = [wrap_angle(h - direction) for _, _, h in local]
+    else:
+        planned = contact_poses(sc)
+        local = [pose for pose, _ in planned]
+        normals = [wrap_angle(n - direction) for _, n in planned]
+    # the tracker reports the object's (part a's) centre of mass, not {O}'s origin: {P} is there
+    cx, cy = rigid_parts(sc.object_spec)[0][0].mass_properties().centroid_m
+    poses_p = [v for x, y, h in local for v in to_push_frame(x - cx, y - cy, h, direction)]
+    try:
+        return formation_from_poses(np.array(poses_p), tuple(normals), direction)
+    except ValueError as exc:
+        raise ConfigError(f"placement: {exc}") from None
 
 
 def _scattered(sc: Scenario, box_pose: Pose) -> list[Pose]:
@@ -159,16 +198,35 @@ def _scattered(sc: Scenario, box_pose: Pose) -> list[Pose]:
     return poses
 
 
+def contact_poses(sc: Scenario) -> list[tuple[Pose, float]]:
+    """Each robot's pose in {O} at its planned contact, plate just off the face, and its
+    face's inward normal [rad in {O}], robot ids in order (``"optimised"``). Heading
+    ``"normal"``: the plan's poses, square to the face; ``"push"``: heading along the
+    push, the plate hinged flat on the face (hinge one plate depth plus the start gap off
+    the contact, the robot's centre half its length plus the hinge gap behind it)."""
+    plan, pl, r = plan_for(sc), sc.placement, sc.robot
+    ex, ey = math.cos(pl.direction_rad), math.sin(pl.direction_rad)
+    by_id: dict[int, tuple[Pose, float]] = {}
+    for j, k in enumerate(plan.robots):
+        ct = plan.contacts[j]
+        if pl.heading == "normal":
+            x, y, h = (float(v) for v in plan.robot_poses[3 * j:3 * j + 3])
+        else:
+            nx, ny = math.cos(ct.normal_rad), math.sin(ct.normal_rad)
+            back = r.plate_depth_m + START_GAP_M
+            reach = r.length_m / 2 + r.plate_gap_m
+            x = ct.point_m[0] - back * nx - reach * ex
+            y = ct.point_m[1] - back * ny - reach * ey
+            h = pl.direction_rad
+        by_id[k + 1] = ((x, y, h), ct.normal_rad)
+    return [by_id[i] for i in sc.robot_ids]
+
+
 def start_poses(sc: Scenario, box_pose: Pose) -> list[Pose]:
     """World start poses of robots 1..N for the object frame at ``box_pose``."""
     mode = sc.placement.mode
     if mode == "optimised":
-        plan = plan_for(sc)
-        local: dict[int, Pose] = {}
-        for j, k in enumerate(plan.robots):
-            x, y, h = (float(v) for v in plan.robot_poses[3 * j:3 * j + 3])
-            local[k + 1] = (x, y, h)
-        return [compose_pose(box_pose, local[i]) for i in sc.robot_ids]
+        return [compose_pose(box_pose, pose) for pose, _ in contact_poses(sc)]
     if mode == "explicit":
         given = [(p.x_m, p.y_m, p.heading_rad) for p in sc.robot_start]
         if sc.placement.frame == "world":

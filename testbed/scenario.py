@@ -21,7 +21,15 @@ from control.dynamic import DynamicParams
 from control.progress import StallParams
 from control.robot_level import ContactParams, RobotLevelParams
 from testbed.bounds import bounded
-from testbed.config import ConfigError, apply_overrides, build, parse_value, replace_path
+from testbed.config import (
+    ConfigError,
+    apply_overrides,
+    build,
+    merge_tables,
+    parse_value,
+    replace_path,
+    toml_document,
+)
 from testbed.impair import LinksConfig
 from testbed.messages import MAX_ROBOTS
 from testbed.shapes import (
@@ -560,6 +568,13 @@ class PlacementConfig:
     mode: Literal["paper", "optimised", "explicit", "scattered"] = "paper"
     direction_rad: float = bounded(0.0, ge=-TWO_PI, le=TWO_PI)  # optimised: push direction in {O}
     torque_margin_nm: float = bounded(5.0, ge=0)  # optimised: torque asked beyond the path's turns
+    # optimised: "normal", each robot square to its face (the paper's); "push", every robot
+    # heading along the push with its plate hinged flat on its face, so a formation on faces
+    # at an angle to the push can travel without side slip (plate_travel_rad must reach it)
+    heading: Literal["normal", "push"] = "normal"
+    # optimised: least distance from a plate's centre to a face's end [m]; 0: half the plate
+    # width (the least allowed). Robots headed along the push need more near a shared corner
+    corner_margin_m: float = bounded(0.0, ge=0)
     frame: Literal["object", "world"] = "object"  # explicit: the frame of [[robot_start]]
     min_m: float = bounded(2.0, ge=0)  # scattered: distance from the object's footprint
     max_m: float = bounded(5.0, gt=0)
@@ -697,12 +712,40 @@ def scenario_from_metadata(md: dict[str, str], extra: list[str] | None = None) -
     return parse_scenario(md.get("scenario", ""), overrides + list(extra or []), "log metadata")
 
 
-def load_scenario(path: str | FsPath, overrides: list[str] | None = None) -> Scenario:
-    p = FsPath(path)
+def _read_toml(p: FsPath, chain: tuple[FsPath, ...] = ()) -> tuple[str, dict[str, Any], bool]:
+    """A scenario file's text and table, its ``base`` (a path relative to the file: a
+    scenario it extends, itself possibly with a base) merged underneath
+    (:func:`testbed.config.merge_tables`: tables key by key, arrays replaced)."""
     try:
         text = p.read_text()
     except OSError as exc:
-        raise ConfigError(f"scenario {p}: {exc.strerror}") from None
+        where = f"base of {chain[-1]}" if chain else "scenario"
+        raise ConfigError(f"{where} {p}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{p}: not valid TOML: {exc}") from None
+    base = data.pop("base", None)
+    if base is None:
+        return text, data, False
+    if not isinstance(base, str) or not base:
+        raise ConfigError(f"base: expected the path of a scenario file (relative to {p}), "
+                          f"got {base!r}")
+    bp = (p.parent / base).resolve()
+    if bp in chain or bp == p.resolve():
+        raise ConfigError(f"base: {base!r} includes itself (through {', '.join(map(str, chain))})")
+    _, under, _ = _read_toml(bp, (*chain, p.resolve()))
+    return text, merge_tables(under, data), True
+
+
+def load_scenario(path: str | FsPath, overrides: list[str] | None = None) -> Scenario:
+    """The scenario in a TOML file. A file with ``base = "paper.toml"`` states only what
+    differs from that scenario; its text (stored in every log, for replay and resim) is
+    then the merged document, so a log never depends on the base file staying as it was."""
+    p = FsPath(path)
+    text, data, extends = _read_toml(p)
+    if extends:
+        text = toml_document(data, f"{p.name} with its base resolved (testbed.scenario.load_scenario)")
     return parse_scenario(text, overrides, str(p))
 
 
@@ -710,7 +753,9 @@ def for_trial(sc: Scenario, trial: int, seed: int | None = None) -> tuple[Scenar
     """The scenario for trial ``trial`` and the box's initial world pose.
 
     The seed of trial k is ``seed + k``; the box pose is relative to the
-    path start: trial 0 perpendicular to it at ``first_offset_m``.
+    path start: trial 0 perpendicular to it at ``first_offset_m``. Headings are of the
+    push (the object's heading plus ``placement.direction_rad``, the way the formation
+    pushes it): 0 is the push along the path's start.
     """
     base_seed = sc.run.seed if seed is None else seed
     s = base_seed + trial
@@ -729,7 +774,7 @@ def for_trial(sc: Scenario, trial: int, seed: int | None = None) -> tuple[Scenar
     bx = x0 + t.x_m * math.cos(h0) - off * math.sin(h0)
     by = y0 + t.x_m * math.sin(h0) + off * math.cos(h0)
     run = replace(sc.run, seed=s, run_id=f"{sc.run.run_id}-t{trial}")
-    return replace(sc, run=run), (bx, by, h0 + head)
+    return replace(sc, run=run), (bx, by, h0 + head - sc.placement.direction_rad)
 
 
 def build_path(pc: PathConfig) -> Any:

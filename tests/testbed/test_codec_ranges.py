@@ -73,7 +73,7 @@ def test_the_walk_finds_the_fields_of_the_issue():
     paths = {f"{n}{p}" for n, p, *_ in LEAVES}
     assert {"tb.VelocityCommand.v_mps", "tb.VelocityCommand.stamp_ns", "tb.VelocityCommand.robot_id",
             "tb.TruthState.bodies[0].heading_rad", "tb.TrackedPose.tags_world_m[0][1]",
-            "tb.ControllerStatus.tau_d[5]", "tb.NodeJournal.entries[0].now_ns"} <= paths
+            "tb.ControllerStatus.tau_d[0]", "tb.NodeJournal.entries[0].now_ns"} <= paths
 
 
 @pytest.mark.parametrize("name", sorted(MESSAGE_TYPES))

@@ -12,10 +12,9 @@ import pytest
 from testbed import keys
 from testbed.config import ConfigError
 from testbed.impair import LinkTable
-from testbed.launch import run_sim_trial
 from testbed.messages import TrackedPose, TruthState, VelocityCommand
 from testbed.nodes import build_node, check_scenario
-from testbed.placement import standoff_m, start_poses
+from testbed.placement import start_poses
 from testbed.scenario import Scenario, for_trial, load_scenario, parse_scenario
 from testbed.shapes import body_shapes, compose_pose, distance_to_parts_m, object_parts_m
 from testbed.sim import SimDriver
@@ -73,8 +72,11 @@ def test_every_new_scenario_loads_and_its_plant_and_tracker_run():
     for name, (n, bodies) in NEW.items():
         sc, pose = for_trial(load_scenario(f"deploy/scenarios/{name}.toml"), 0)
         assert sc.robots == n, name
-        with pytest.raises(ConfigError, match=r"^(robots|object\.kind|placement\.mode): the controller"):
-            check_scenario(sc)  # the built-in controller is two-robot, in contact, [box] only
+        if sc.placement.mode == "scattered":  # the approach task is not in the controller yet
+            with pytest.raises(ConfigError, match=r"^placement\.mode: the controller starts"):
+                check_scenario(sc)
+        else:
+            check_scenario(sc)  # the built-in controller pushes N robots on the planned faces
         tap, _ = run_without_controller(sc, pose, 2.0)
         names = [b.name for b in tap.truth[-1].bodies]
         assert names == bodies + [f"robot_{i}" for i in sc.robot_ids], name
@@ -92,9 +94,11 @@ def test_optimised_starts_put_each_plate_just_off_a_face_and_scattered_ones_2_to
         sc, pose = for_trial(load_scenario(f"deploy/scenarios/{name}.toml"), 1)
         parts = [tuple(compose_pose(pose, (x, y, 0.0))[:2] for x, y in part)
                  for part in object_parts_m(sc.object_spec)]
-        for x, y, h in start_poses(sc, pose):
-            nose = (x + standoff_m(sc.robot) * math.cos(h), y + standoff_m(sc.robot) * math.sin(h))
-            assert distance_to_parts_m(nose, parts) == pytest.approx(0.01, abs=1e-6), name
+        reach = sc.robot.length_m / 2 + sc.robot.plate_gap_m  # centre to plate hinge
+        for x, y, h in start_poses(sc, pose):  # square to the face or along the push
+            hinge = (x + reach * math.cos(h), y + reach * math.sin(h))
+            assert distance_to_parts_m(hinge, parts) == pytest.approx(
+                sc.robot.plate_depth_m + 0.01, abs=1e-6), name
     sc = load_scenario("deploy/scenarios/scattered_approach.toml")
     for trial in range(3):
         sc_t, pose = for_trial(sc, trial)
@@ -182,20 +186,24 @@ def test_bad_object_and_placement_config_fails_at_load_with_its_dotted_key():
             parse_scenario(text)
 
 
-def test_the_builtin_controller_refuses_other_counts_and_objects_naming_the_key(tmp_path):
-    sc, pose = for_trial(load_scenario("deploy/scenarios/three_long_box.toml"), 0)
-    with pytest.raises(ConfigError, match=r"^robots: the controller pushes with 2 robots, got 3"):
-        run_sim_trial(sc, pose, None, log=False)
-    sc = parse_scenario('[object]\nkind = "polygon"\nmass_kg = 20.0\n'
-                        'vertices_m = [[-0.3, -0.8], [0.3, -0.8], [0.3, 0.8], [-0.3, 0.8]]\n'
-                        '[placement]\nmode = "optimised"')
-    with pytest.raises(ConfigError, match=r"^object\.kind: the controller pushes the \[box\].*'polygon'"):
+def test_the_builtin_controller_refuses_what_it_cannot_drive_naming_the_key():
+    with pytest.raises(ConfigError, match=r'^placement\.mode: "paper" places two robots'):
+        load_scenario("deploy/scenarios/paper.toml", ["robots=3"])
+    nine = [f"controller.hybrid.{k}=[{', '.join(['1.0'] * 9)}]"  # a 3-robot cluster's gains
+            for k in ("kp_force", "kff", "kp_pos", "ki_pos", "selection", "pos_rate_max")]
+    sc = load_scenario("deploy/scenarios/three_long_box.toml", [*nine, "robots=4"])
+    with pytest.raises(ConfigError, match=r"^controller\.hybrid\.selection: expected 6 values .* 12, got 9"):
         build_node("controller", sc, (0.0, 0.0, 0.0))
-    # two robots on the box, but not both on its rear face at c_d: optimised along +y
-    sc = load_scenario("deploy/scenarios/paper.toml",
-                       ['placement.mode="optimised"', "placement.direction_rad=1.5708"])
-    with pytest.raises(ConfigError, match=r"^placement\.mode: the controller starts .*'optimised'"):
+    sc = load_scenario("deploy/scenarios/three_long_box.toml", ["controller.contact.enabled=true"])
+    with pytest.raises(ConfigError, match=r"^controller\.contact\.enabled: contact recovery knows"):
         build_node("controller", sc, (0.0, 0.0, 0.0))
+    sc = load_scenario("deploy/scenarios/three_long_box.toml",
+                       ['controller.kind="dynamic"', 'robot.command="torque"'])
+    with pytest.raises(ConfigError, match=r"^controller\.kind: the dynamic controller drives"):
+        build_node("controller", sc, (0.0, 0.0, 0.0))
+    with pytest.raises(ConfigError, match=r"^placement\.mode: the controller starts .*'scattered'"):
+        build_node("controller", load_scenario("deploy/scenarios/scattered_approach.toml"),
+                   (0.0, 0.0, 0.0))
     with pytest.raises(ConfigError, match=r"^plant\.kind: the controller drives ground robots"):
         build_node("controller", load_scenario("deploy/scenarios/marine.toml"), (0.0, 0.0, 0.0))
 
