@@ -44,8 +44,10 @@ from control.robot_level import (
     reapproach_velocity,
     robot_level,
 )
+from control.setpoints import InfeasiblePushError
 from offboard_controller.estimation import BodyEstimator, fuse_contact_heading
 from testbed import keys
+from testbed.config import ConfigError
 from testbed.messages import (
     ControllerStatus,
     ForceReading,
@@ -56,8 +58,9 @@ from testbed.messages import (
     VelocityCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
-from testbed.placement import formation_for
+from testbed.placement import formation_for, replanned_formation
 from testbed.scenario import Scenario, build_path
+from testbed.shapes import BODY_NAMES, object_masses, object_pose
 
 
 def vec(a: Any) -> tuple[float, ...]:
@@ -96,8 +99,15 @@ class ControllerNode(Node):
         self.cluster = self.formation.cluster()
         self.cfg = replace(self.cfg, hybrid=spread_gains(self.cfg.hybrid, sc.robots))
         self.zeros: tuple[float, ...] = (0.0,) * self.cluster.dof  # cluster vectors while held
+        self.hybrid6 = sc.controller.hybrid  # the gains as given, spread again on a re-plan
+        self.active = list(sc.robot_ids)  # robots in the formation (a lost one leaves it)
+        self.dropped: set[str] = set()  # peers whose robot left the formation for good
+        self.lost_at: dict[str, int] = {}  # peer -> when its liveliness was lost [ns]
         self.state = HybridState()
-        self.bodies = ["box", *[f"robot_{i}" for i in sc.robot_ids]]
+        # the object's bodies (a hinged one has two; their mass centre is steered), then robots
+        self.masses = object_masses(sc.object_spec)
+        self.parts = list(BODY_NAMES[:len(self.masses)])
+        self.bodies = [*self.parts, *[f"robot_{i}" for i in sc.robot_ids]]
         self.est = {b: self._estimator(b) for b in self.bodies}
         self.forces: dict[int, ForceReading] = {}
         # input name ("box", "robot_1", "force_1", ...) -> (stamp_ns, arrival_ns) of the last used
@@ -138,13 +148,15 @@ class ControllerNode(Node):
         return ["tracker", *[f"robot_{i}" for i in self.sc.robot_ids]]
 
     def _estimator(self, body: str) -> BodyEstimator:
-        return BodyEstimator(self.cfg.estimator, self.sc.tracker.sigma_m, body == "box")
+        return BodyEstimator(self.cfg.estimator, self.sc.tracker.sigma_m, body in BODY_NAMES)
 
     def on_peer(self, peer: str, alive: bool, now_ns: int) -> list[Out]:
         if not alive:
             self.dead_peers.add(peer)
+            self.lost_at.setdefault(peer, now_ns)
         elif peer in self.dead_peers:  # back after a loss: a new process, its old data is void
             self.dead_peers.discard(peer)
+            self.lost_at.pop(peer, None)
             self._forget(peer)
         return []
 
@@ -195,7 +207,8 @@ class ControllerNode(Node):
         return []
 
     def _input_names(self) -> list[str]:
-        return [*self.bodies, *[f"force_{i}" for i in self.sc.robot_ids]]
+        return [*self.parts, *[f"robot_{i}" for i in self.active],
+                *[f"force_{i}" for i in self.active]]
 
     def _ages(self, now_ns: int) -> list[float]:
         """Per input (bodies, then forces) [s]; inf for one never received."""
@@ -207,7 +220,7 @@ class ControllerNode(Node):
 
     def _commands(self, now_ns: int, cmds: list[tuple[float, float]], rdot: Any) -> list[Out]:
         out: list[Out] = []
-        for idx, i in enumerate(self.sc.robot_ids):
+        for idx, i in enumerate(self.active):
             k = keys.cmd(self.run, i)
             if self.cfg.command == "holonomic":
                 out.append((k, HolonomicCommand(now_ns, self.next_seq(k), i,
@@ -233,7 +246,7 @@ class ControllerNode(Node):
     def _hold(self, now_ns: int, reason: str, ages: list[float],
               cmds: tuple[list[tuple[float, float]], Any] | None = None) -> list[Out]:
         """Hold the push: zero commands, or ``cmds`` (unicycle, holonomic) while re-engaging."""
-        n = len(self.sc.robot_ids)
+        n = len(self.active)
         self.stall.reset()  # a push interrupted by a hold is a new push afterwards
         # the robots stand still: their plates go slack, which is no loss of the face
         self.contact = {i: replace(c, low_since_s=None) for i, c in self.contact.items()}
@@ -270,7 +283,7 @@ class ControllerNode(Node):
         r_obj = robots_in_object_frame(robots, box)
         out: list[Out] = []
         k = keys.events(self.run, self.name)
-        for idx, i in enumerate(self.sc.robot_ids):
+        for idx, i in enumerate(self.active):
             st, ev = contact_step(self.contact[i], t_s, self.forces[i].force_n,
                                   float(r_obj[3 * idx]), float(r_obj[3 * idx + 1]), self.slots[i],
                                   self.cfg.contact)
@@ -290,13 +303,13 @@ class ControllerNode(Node):
     def _reengage(self, now_ns: int, box: tuple[float, float, float],
                   robots: list[tuple[float, float, float]], ages: list[float]) -> list[Out]:
         """Robots off the face drive back to it; the others stand still."""
-        n = len(self.sc.robot_ids)
+        n = len(self.active)
         r_obj = robots_in_object_frame(robots, box)
         ch, sh = np.cos(box[2]), np.sin(box[2])
         cmds: list[tuple[float, float]] = [(0.0, 0.0)] * n
         rdot = np.zeros(3 * n)
         lost = []
-        for idx, i in enumerate(self.sc.robot_ids):
+        for idx, i in enumerate(self.active):
             st = self.contact[i]
             if st.phase == "engaged":
                 continue
@@ -313,31 +326,65 @@ class ControllerNode(Node):
         reason = "contact lost: " + ", ".join(lost)
         return self._hold(now_ns, reason, ages, (cmds, rdot))
 
+    def _replan_if_lost(self, now_ns: int) -> list[Out]:
+        """Robots lost for ``replan_after_s`` leave the formation for good and the others
+        re-plan (:func:`testbed.placement.replanned_formation`): N >= 3 on optimised
+        contacts, gains given as six (spread again). Until then, and where it cannot, the
+        loss holds the push. A ``formation`` run event says what was planned."""
+        after_ns = self.cfg.replan_after_s * 1e9
+        gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
+                and now_ns - self.lost_at.get(f"robot_{i}", now_ns) >= after_ns]
+        if (not gone or len(self.active) - len(gone) < 2 or self.sc.placement.mode != "optimised"
+                or len(self.hybrid6.selection) != 6):
+            return []
+        survivors = [i for i in self.active if i not in gone]
+        k = keys.events(self.run, self.name)
+        try:
+            fm = replanned_formation(self.sc, survivors)
+        except (InfeasiblePushError, ConfigError) as exc:
+            self.dropped.update(f"robot_{i}" for i in gone)  # no plan: stop for good instead
+            self.stall_reason, self.stall_retry_ns = f"no formation without them: {exc}", None
+            return [(k, RunEvent(now_ns, self.next_seq(k), "formation", self.stall_reason))]
+        self.active, self.formation, self.cluster = survivors, fm, fm.cluster()
+        self.dropped.update(f"robot_{i}" for i in gone)
+        self.cfg = replace(self.cfg, hybrid=spread_gains(self.hybrid6, len(survivors)))
+        self.zeros = (0.0,) * self.cluster.dof
+        self.state = ArchitectureState(progress_m=getattr(self.state, "progress_m", None))
+        detail = (f"re-planned for {', '.join(f'robot_{i}' for i in survivors)} without "
+                  f"{', '.join(f'robot_{i}' for i in gone)}")
+        log.warning("controller: %s", detail)
+        return [(k, RunEvent(now_ns, self.next_seq(k), "formation", detail))]
+
     def on_timer(self, name: str, now_ns: int) -> list[Out]:
         if self.t0_ns is None:
             self.t0_ns = now_ns
+        replanned = self._replan_if_lost(now_ns)
+        return replanned + self._tick(now_ns)
+
+    def _tick(self, now_ns: int) -> list[Out]:
         ages = self._ages(now_ns)
-        if self.dead_peers:
-            return self._hold(now_ns, "peer lost: " + ",".join(sorted(self.dead_peers)), ages)
+        dead = sorted(p for p in self.dead_peers if p not in self.dropped)
+        if dead:
+            return self._hold(now_ns, "peer lost: " + ",".join(dead), ages)
         stale = [n for n, a in zip(self._input_names(), ages) if a > self.cfg.stale_after_s]
         if stale:
             return self._hold(now_ns, "stale: " + ",".join(stale), ages)
-        if not all(e.ready() for e in self.est.values()):
+        if not all(self.est[b].ready() for b in (*self.parts, *(f"robot_{i}" for i in self.active))):
             return self._hold(now_ns, "estimators not ready", ages)
         if self.stall_reason is not None:
             if self.stall_retry_ns is None or now_ns < self.stall_retry_ns:
                 return self._hold(now_ns, self.stall_reason, ages)
             self.stall_reason, self.stall_retry_ns = None, None  # back-off over: push again
-        fuse_contact_heading(self.est["box"], [self.est[f"robot_{i}"] for i in self.sc.robot_ids],
-                             [self.forces[i].force_n for i in self.sc.robot_ids], now_ns)
-        box = self.est["box"].pose(now_ns)
-        robots = [self.est[f"robot_{i}"].pose(now_ns) for i in self.sc.robot_ids]
+        fuse_contact_heading(self.est["box"], [self.est[f"robot_{i}"] for i in self.active],
+                             [self.forces[i].force_n for i in self.active], now_ns)
+        box = object_pose([self.est[p].pose(now_ns) for p in self.parts], self.masses)
+        robots = [self.est[f"robot_{i}"].pose(now_ns) for i in self.active]
         events: list[Out] = []
         if not self.path_done:
             events = self._supervise_contact(now_ns, box, robots)
             if any(c.phase != "engaged" for c in self.contact.values()):
                 return events + self._reengage(now_ns, box, robots, ages)
-        forces = np.array([self.forces[i].force_n for i in self.sc.robot_ids])
+        forces = np.array([self.forces[i].force_n for i in self.active])
         if self.cfg.kind == "dynamic":  # the model-based controller on torque-driven bases
             from offboard_controller.dynamic import dynamic_tick
 
@@ -350,7 +397,7 @@ class ControllerNode(Node):
         except SingularConfigurationError as exc:
             return events + self._hold(now_ns, f"singular: {exc}", ages)
         self.path_done = out.path.done
-        w = self.stall.update((now_ns - self.t0_ns) * 1e-9, out.path.progress_m, out.path.e_ct_m,
+        w = self.stall.update((now_ns - (self.t0_ns or 0)) * 1e-9, out.path.progress_m, out.path.e_ct_m,
                               float(out.tau_m[0]), float(out.tau_d[0]))
         if w is not None and w.stalled:
             return events + self._hold(now_ns, self._stalled(now_ns, w.force_n, w.span_s), ages)

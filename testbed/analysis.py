@@ -35,6 +35,7 @@ from control.formation import push_frame
 from testbed.mcaplog import read_messages
 from testbed.messages import RunEvent, TruthState
 from testbed.scenario import Scenario, build_path
+from testbed.shapes import BODY_NAMES, object_masses, object_pose
 
 # The paper's trial 1 (Sec. VI)
 PAPER_TRIAL1 = {"mean_ect_m": -0.17, "rms_ect_m": 0.21, "d_offset_m": 0.13, "d_rms_m": 0.17,
@@ -135,6 +136,8 @@ class OnlineMetrics:
         self._formation = formation_for(sc)
         self._cluster = self._formation.cluster()
         self._names = [f"robot_{i}" for i in sc.robot_ids]
+        self._masses = object_masses(sc.object_spec)  # the object: its bodies' mass centre
+        self._parts = BODY_NAMES[:len(self._masses)]
         self._rows: list[tuple[float, ...]] = []
         self._t0: int | None = None
         self._s_prev: float | None = None  # the last truth's progress along the path
@@ -145,12 +148,12 @@ class OnlineMetrics:
         if self._t0 is None:
             self._t0 = ts.stamp_ns  # the first truth's stamp, even one skipped below
         by = {b.name: b for b in ts.bodies}
-        if "box" not in by or any(n not in by for n in self._names):
+        if any(n not in by for n in (*self._parts, *self._names)):
             return  # not a truth of this scenario's bodies (a forged one under the name)
-        box = by["box"]
-        pose = (box.x_m, box.y_m, box.heading_rad)
+        pose = object_pose([(by[n].x_m, by[n].y_m, by[n].heading_rad) for n in self._parts],
+                           self._masses)
         # windowed on the last truth's progress: a closed loop's end is not its start
-        proj = self._path.project_near(box.x_m, box.y_m, self._s_prev)
+        proj = self._path.project_near(pose[0], pose[1], self._s_prev)
         self._s_prev = proj.s_m
         try:
             c = self._cluster.forward(robots_in_object_frame(

@@ -23,6 +23,7 @@ the path, cached per process (the plant and, later, the controller ask for the s
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -38,6 +39,7 @@ from control.setpoints import (
     SetpointPlan,
     demand_for_path,
     plan_setpoints,
+    replan,
 )
 from testbed.config import ConfigError
 from testbed.impair import stable_seed
@@ -45,10 +47,13 @@ from testbed.scenario import PathConfig, PlacementConfig, RobotConfig, Scenario
 from testbed.shapes import (
     ObjectSpec,
     Pose,
+    body_shapes,
     compose_pose,
     convex_hull,
     distance_to_parts_m,
+    object_masses,
     object_parts_m,
+    object_pose,
     rigid_parts,
     solid_hull_faces,
 )
@@ -144,7 +149,7 @@ def formation_for(sc: Scenario) -> Formation:
     laws exactly as before); the optimiser's contacts (``"optimised"``, and
     ``"scattered"`` once the robots have reached them); the ``[[robot_start]]`` poses in
     {O} (``"explicit"``), each plate pushing along its robot's heading. {P}'s origin is
-    the tracked body's centre of mass (part a's, for a hinged object)."""
+    the object's mass centre (both parts', for a hinged object)."""
     mode, n = sc.placement.mode, sc.robots
     if mode == "paper":
         return Formation((0.0,) * n)
@@ -159,8 +164,32 @@ def formation_for(sc: Scenario) -> Formation:
         planned = contact_poses(sc)
         local = [pose for pose, _ in planned]
         normals = [wrap_angle(n - direction) for _, n in planned]
-    # the tracker reports the object's (part a's) centre of mass, not {O}'s origin: {P} is there
-    cx, cy = rigid_parts(sc.object_spec)[0][0].mass_properties().centroid_m
+    return _formation(sc, local, normals)
+
+
+def replanned_formation(sc: Scenario, survivors: Sequence[int]) -> Formation:
+    """The formation :func:`control.setpoints.replan` gives the robots ``survivors`` (ids,
+    in order) when the others are lost: the same problem as the start's, fewer robots.
+    A torque demand beyond their reach takes the best plan; no plan at all raises
+    :class:`control.setpoints.InfeasiblePushError`."""
+    pp = push_problem(sc)
+    try:
+        plan = replan(pp.obj, pp.demand, pp.traction_n, [i - 1 for i in survivors], pp.params)
+    except InfeasiblePushError as exc:
+        if exc.best_plan is None:
+            raise
+        plan = exc.best_plan
+    planned = contact_poses(sc, plan, survivors)
+    return _formation(sc, [pose for pose, _ in planned],
+                      [wrap_angle(n - sc.placement.direction_rad) for _, n in planned])
+
+
+def _formation(sc: Scenario, local: list[Pose], normals: list[float]) -> Formation:
+    direction = sc.placement.direction_rad
+    # the controller steers the object's mass centre (testbed.shapes.object_pose), not {O}'s
+    # origin: {P} is there (at hinge angle 0)
+    cx, cy, _ = object_pose([b.com_pose for b in body_shapes(sc.object_spec)],
+                            object_masses(sc.object_spec))
     poses_p = [v for x, y, h in local for v in to_push_frame(x - cx, y - cy, h, direction)]
     try:
         return formation_from_poses(np.array(poses_p), tuple(normals), direction)
@@ -198,13 +227,16 @@ def _scattered(sc: Scenario, box_pose: Pose) -> list[Pose]:
     return poses
 
 
-def contact_poses(sc: Scenario) -> list[tuple[Pose, float]]:
+def contact_poses(sc: Scenario, plan: SetpointPlan | None = None,
+                  ids: Sequence[int] | None = None) -> list[tuple[Pose, float]]:
     """Each robot's pose in {O} at its planned contact, plate just off the face, and its
     face's inward normal [rad in {O}], robot ids in order (``"optimised"``). Heading
     ``"normal"``: the plan's poses, square to the face; ``"push"``: heading along the
     push, the plate hinged flat on the face (hinge one plate depth plus the start gap off
-    the contact, the robot's centre half its length plus the hinge gap behind it)."""
-    plan, pl, r = plan_for(sc), sc.placement, sc.robot
+    the contact, the robot's centre half its length plus the hinge gap behind it).
+    ``plan``/``ids``: another plan (a re-plan) and the robot ids it places."""
+    plan = plan_for(sc) if plan is None else plan
+    pl, r = sc.placement, sc.robot
     ex, ey = math.cos(pl.direction_rad), math.sin(pl.direction_rad)
     by_id: dict[int, tuple[Pose, float]] = {}
     for j, k in enumerate(plan.robots):
@@ -219,7 +251,7 @@ def contact_poses(sc: Scenario) -> list[tuple[Pose, float]]:
             y = ct.point_m[1] - back * ny - reach * ey
             h = pl.direction_rad
         by_id[k + 1] = ((x, y, h), ct.normal_rad)
-    return [by_id[i] for i in sc.robot_ids]
+    return [by_id[i] for i in (sc.robot_ids if ids is None else ids)]
 
 
 def start_poses(sc: Scenario, box_pose: Pose) -> list[Pose]:

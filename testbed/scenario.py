@@ -464,6 +464,9 @@ class ControllerConfig(ArchitectureParams):
     stall: StallParams = field(default_factory=StallParams)
     contact: ContactParams = field(default_factory=ContactParams)  # re-engage a lost face
     stale_after_s: float = bounded(1.0, gt=0)
+    # a robot lost this long [s] leaves the formation and the others re-plan (N >= 3 on
+    # optimised contacts; offboard_controller.node); longer than the run: hold for it instead
+    replan_after_s: float = bounded(2.0, gt=0)
     # "kinematic": the paper's resolved-rate Fig. 2; "dynamic": the model-based cluster
     # controller (offboard_controller.dynamic) on torque-driven bases (robot.command)
     kind: Literal["kinematic", "dynamic"] = "kinematic"

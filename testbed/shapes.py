@@ -411,6 +411,31 @@ def body_shapes(spec: ObjectSpec) -> tuple[BodyShape, ...]:
     return tuple(out)
 
 
+def object_pose(poses: Sequence[Pose], masses: Sequence[float]) -> Pose:
+    """The whole object's pose from its bodies' (centre-of-mass poses, :data:`BODY_NAMES`
+    order): the mass centre, at part a's heading turned by each other part's mass share
+    of its angle to part a (a hinged pair bent by 2a: part a's heading + a for equal
+    masses). One body: its own pose, unchanged. What the controller steers along the
+    path and the metrics measure.
+
+    >>> object_pose([(0.0, 0.5, 0.0), (0.0, -0.5, 0.2)], [10.0, 10.0])
+    (0.0, 0.0, 0.1)
+    """
+    if len(poses) == 1:
+        return poses[0]
+    total = math.fsum(masses)
+    x = math.fsum(m * p[0] for p, m in zip(poses, masses)) / total
+    y = math.fsum(m * p[1] for p, m in zip(poses, masses)) / total
+    h0 = poses[0][2]
+    turn = math.fsum(m * math.remainder(p[2] - h0, math.tau) for p, m in zip(poses, masses))
+    return x, y, h0 + turn / total
+
+
+def object_masses(spec: ObjectSpec) -> tuple[float, ...]:
+    """Each body's mass [kg], :data:`BODY_NAMES` order."""
+    return tuple(rs.mass_kg for rs, _ in rigid_parts(spec))
+
+
 def convex_hull(points: Sequence[Point]) -> Vertices:
     """Counter-clockwise convex hull (Andrew's monotone chain), collinear points dropped.
 

@@ -21,3 +21,22 @@ def test_n_robots_push_the_object_along_the_path(name: str, n: int) -> None:
     assert st is not None and len(st.c) == len(st.tau_m) == len(st.selection) == 3 * n
     assert len(st.input_ages_s) == 1 + 2 * n  # the object, every robot's pose and force
     assert o.events.holds == 0 and not o.deaths
+
+
+def test_one_of_four_robots_killed_mid_transport_the_three_re_plan_and_push_on() -> None:
+    sc, pose = for_trial(load_scenario("deploy/scenarios/four_lose_one.toml"), 1)
+    o = run_sim_trial(sc, pose, None, log=False)
+    assert o.deaths == ["robot_2"] or tuple(o.deaths) == ("robot_2",)
+    assert (o.metrics.converged, o.ended) == (True, "end of path"), o.metrics
+    st = o.last_status
+    assert st is not None and len(st.c) == 9  # the formation of three
+    assert o.events.holds == 1 and o.events.hold_kinds == ("peer lost",)
+    # held for replan_after_s only, then pushed on without it
+    assert o.events.held_s == pytest.approx(sc.controller.replan_after_s, abs=0.25)
+
+
+def test_a_lost_robot_holds_the_push_for_good_when_re_planning_is_off() -> None:
+    sc, pose = for_trial(load_scenario("deploy/scenarios/four_lose_one.toml",
+                                       ["controller.replan_after_s=1e6", "run.duration_s=45.0"]), 1)
+    o = run_sim_trial(sc, pose, None, log=False)
+    assert not o.metrics.converged and o.events.held_at_end.startswith("peer lost: robot_2")
