@@ -40,7 +40,8 @@ from dataclasses import dataclass, field
 
 import pymunk
 
-from plant_sim.vessel import Hull, Vec3, allocate, thrust_wrench, thrusters_step
+from control.vessel_level import Thrusters
+from plant_sim.vessel import Hull, Vec3, thrust_wrench, thrusters_step
 from plant_sim.world import WatchdogChange
 from testbed.impair import stable_seed
 from testbed.scenario import DisturbanceConfig, HullConfig, MarineConfig, PlantConfig
@@ -134,7 +135,7 @@ class MarineWorld:
     needs one (``robots``, ``step``, ``bodies``, ``plate_force``, ``plate_angle_rad``,
     ``take_watchdog_changes``); commands arrive as per-thruster set points
     (:meth:`set_thrust`), or as a body wrench through a stand-in allocation
-    (:meth:`set_wrench`).
+    (:meth:`set_wrench`: what the plant node does with a WrenchCommand).
     """
 
     def __init__(self, cfg: MarineConfig, plant: PlantConfig,
@@ -152,6 +153,7 @@ class MarineWorld:
         self.barge_hull = Hull(cfg.barge)
         boat = cfg.boat
         self.thrusters = boat.thrusters
+        self.allocation = Thrusters(boat.thrusters)  # the robot agents saturate with the same
         f = boat.fender
         xs = boat.length_m / 2 + f.depth_m - boat.xg_m
         ys = [0.0] if f.points == 1 else [f.width_m * (k / (f.points - 1) - 0.5)
@@ -194,8 +196,10 @@ class MarineWorld:
             self._watchdog_changes.append(WatchdogChange(robot_id, False, 0.0, True))
 
     def set_wrench(self, robot_id: int, tau: Vec3) -> None:
-        """A body wrench (surge N, sway N, yaw N m at CO) through :func:`vessel.allocate`."""
-        self.set_thrust(robot_id, allocate(self.thrusters, tau))
+        """A body wrench (surge N, sway N, yaw N m at CO), as a WrenchCommand carries it,
+        through the boat computer's allocation (:meth:`Thrusters.allocate`: pseudo-inverse,
+        each thruster clipped to its range); re-arms the watchdog as :meth:`set_thrust`."""
+        self.set_thrust(robot_id, self.allocation.allocate(tau))
 
     def take_watchdog_changes(self) -> list[WatchdogChange]:
         out, self._watchdog_changes = self._watchdog_changes, []

@@ -16,6 +16,7 @@ from testbed.messages import (
     TruthState,
     WheelCommand,
     WheelTorqueCommand,
+    WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, period_ns
 from testbed.scenario import Scenario, robot_start_poses
@@ -28,8 +29,8 @@ class PlantNode(Node):
     talking); each trip and re-arm is a ``base_watchdog`` run event.
     ``plant.kind`` picks the world: ``ground`` (:class:`World`) or ``marine``
     (:class:`MarineWorld`: boats' fender loads go out as plate forces, no odometry,
-    the thrusters' watchdog as the bases'; its command message is still to come,
-    until then :meth:`MarineWorld.set_thrust` is reached only in-process).
+    the thrusters' watchdog as the bases'; a boat's robot agent sends WrenchCommand on
+    the robot's wheels key, which goes through :meth:`MarineWorld.set_wrench`).
     """
 
     name = "plant"
@@ -62,8 +63,6 @@ class PlantNode(Node):
         self.steps = 0
 
     def subscriptions(self) -> list[str]:
-        if isinstance(self.world, MarineWorld):
-            return []  # the thrust command's key comes with its message (issue 16)
         return [keys.wheels(self.run, rs.robot_id) for rs in self.world.robots]
 
     def timers(self) -> list[Timer]:
@@ -77,6 +76,10 @@ class PlantNode(Node):
         if (isinstance(msg, WheelTorqueCommand) and isinstance(self.world, World)
                 and 1 <= msg.robot_id <= len(self.world.robots)):  # robot.command = "torque"
             self.world.set_wheel_torques(msg.robot_id, msg.left_nm, msg.right_nm)
+            return self._watchdog_events(now_ns)
+        if (isinstance(msg, WrenchCommand) and isinstance(self.world, MarineWorld)
+                and 1 <= msg.robot_id <= len(self.world.robots)):  # a boat's computer
+            self.world.set_wrench(msg.robot_id, (msg.surge_n, msg.sway_n, msg.yaw_nm))
             return self._watchdog_events(now_ns)
         return []
 

@@ -21,9 +21,13 @@ turn about x, which flips v, r, Y and N together, so every equation and every
 published derivative (Y_v, N_r, Y_|v|v, ...) is unchanged; only a thruster's
 ``angle_rad`` and ``y_m`` read in this plant's frame.
 
-Two implementations of C(nu) nu + D(nu) nu: the matrices (:func:`coriolis_rb`,
-:func:`coriolis_a`, :func:`damping`, for reading and for tests) and the scalar fast
-path of :meth:`Hull.accel` that the world steps with; tests hold them equal.
+The equations and their coefficients live once, in :class:`control.vessel_level.VesselModel`
+(built from the scenario's :class:`~testbed.scenario.HullConfig` by field name), which the
+boats' controller uses as its model: the matrices (:func:`mass_matrices`,
+:func:`coriolis_rb`, :func:`coriolis_a`, :func:`damping`, for reading and for tests) and
+the scalar fast path (:meth:`Hull.restoring`) that the world steps with; tests hold them
+equal. Thrust allocation is :class:`control.vessel_level.Thrusters`' too, so what a robot
+agent lets through (its saturation) is exactly what the plant's allocation can give.
 """
 
 from __future__ import annotations
@@ -34,6 +38,8 @@ from collections.abc import Sequence
 import numpy as np
 from numpy.typing import NDArray
 
+from control.vessel_level import Thrusters, VesselModel
+from control.vessel_level import allocation_matrix as _allocation_matrix
 from testbed.scenario import HullConfig, ThrusterConfig
 
 Vec3 = tuple[float, float, float]
@@ -50,56 +56,35 @@ def mass_matrices(h: HullConfig) -> tuple[Array, Array]:
     >>> float((rb + a)[0, 0]), float((rb + a)[2, 2])
     (25.8, 2.76)
     """
-    m, xg = h.mass_kg, h.xg_m
-    rb = np.array([[m, 0.0, 0.0], [0.0, m, m * xg], [0.0, m * xg, h.iz_kgm2]])
-    a = -np.array([[h.x_udot, 0.0, 0.0], [0.0, h.y_vdot, h.y_rdot], [0.0, h.n_vdot, h.n_rdot]])
-    return rb, a
+    m = VesselModel.from_fields(h)
+    return m.rigid_body_mass(), m.added_mass()
 
 
 def coriolis_rb(h: HullConfig, nu: Sequence[float]) -> Array:
-    """C_RB(nu), the velocity-dependent parametrisation (Fossen 2011, Ch. 6)::
-
-        [[0, 0, -m (xg r + v)], [0, 0, m u], [m (xg r + v), -m u, 0]]
+    """C_RB(nu) (:meth:`VesselModel.coriolis_rb_matrix`).
 
     >>> float(coriolis_rb(HullConfig(), (1.0, 0.0, 0.0))[1, 2])
     23.8
     """
-    u, v, r = nu
-    m = h.mass_kg
-    a = m * (h.xg_m * r + v)
-    return np.array([[0.0, 0.0, -a], [0.0, 0.0, m * u], [a, -m * u, 0.0]])
+    return VesselModel.from_fields(h).coriolis_rb_matrix(nu)
 
 
 def coriolis_a(h: HullConfig, nu: Sequence[float]) -> Array:
-    """C_A(nu) (Fossen 2011, Ch. 6, 3 DOF, symmetric added mass)::
-
-        [[0, 0, Y_vdot v + Y_rdot r], [0, 0, -X_udot u], [-(Y_vdot v + Y_rdot r), X_udot u, 0]]
+    """C_A(nu) (:meth:`VesselModel.coriolis_a_matrix`).
 
     >>> float(coriolis_a(HullConfig(), (1.0, 0.0, 0.0))[1, 2])
     2.0
     """
-    u, v, r = nu
-    a = h.y_vdot * v + 0.5 * (h.y_rdot + h.n_vdot) * r
-    b = h.x_udot * u
-    return np.array([[0.0, 0.0, a], [0.0, 0.0, -b], [-a, b, 0.0]])
+    return VesselModel.from_fields(h).coriolis_a_matrix(nu)
 
 
 def damping(h: HullConfig, nu: Sequence[float]) -> Array:
-    """D(nu) = D_lin + D_nl(nu) (Skjetne et al. 2004, the CyberShip II model)::
-
-        d11 = -X_u - X_|u|u |u| - X_uuu u^2
-        d22 = -Y_v - Y_|v|v |v| - Y_|r|v |r|      d23 = -Y_r - Y_|v|r |v| - Y_|r|r |r|
-        d32 = -N_v - N_|v|v |v| - N_|r|v |r|      d33 = -N_r - N_|v|r |v| - N_|r|r |r|
+    """D(nu) = D_lin + D_nl(nu) (:meth:`VesselModel.damping_matrix`, Skjetne et al. 2004).
 
     >>> round(float(damping(HullConfig(), (0.5, 0.0, 0.0))[0, 0]), 4)  # 0.7225 + 0.6637 + 1.4666
     2.8528
     """
-    u, v, r = nu
-    au, av, ar = abs(u), abs(v), abs(r)
-    return np.array([
-        [-h.x_u - h.x_uu * au - h.x_uuu * u * u, 0.0, 0.0],
-        [0.0, -h.y_v - h.y_vv * av - h.y_rv * ar, -h.y_r - h.y_vr * av - h.y_rr * ar],
-        [0.0, -h.n_v - h.n_vv * av - h.n_rv * ar, -h.n_r - h.n_vr * av - h.n_rr * ar]])
+    return VesselModel.from_fields(h).damping_matrix(nu)
 
 
 class Hull:
@@ -107,33 +92,16 @@ class Hull:
 
     def __init__(self, cfg: HullConfig) -> None:
         self.cfg = cfg
-        rb, a = mass_matrices(cfg)
-        self.m_rb, self.m_a = rb, a
-        self.m = rb + a
+        self.model = VesselModel.from_fields(cfg)
+        self.m_rb, self.m_a = self.model.rigid_body_mass(), self.model.added_mass()
+        self.m = self.m_rb + self.m_a
         self.m_inv = np.linalg.inv(self.m)
         self._mi = [[float(x) for x in row] for row in self.m_inv]
 
     def restoring(self, nu: Vec3) -> Vec3:
-        """-(C(nu) nu + D(nu) nu): what the water and the body's own inertia give back [N, N m].
-
-        Written out from :func:`coriolis_rb`, :func:`coriolis_a` and :func:`damping`.
-        """
-        h = self.cfg
-        u, v, r = nu
-        au, av, ar = abs(u), abs(v), abs(r)
-        m = h.mass_kg
-        crb = m * (h.xg_m * r + v)
-        ca = h.y_vdot * v + 0.5 * (h.y_rdot + h.n_vdot) * r
-        cb = h.x_udot * u
-        d11 = -h.x_u - h.x_uu * au - h.x_uuu * u * u
-        d22 = -h.y_v - h.y_vv * av - h.y_rv * ar
-        d23 = -h.y_r - h.y_vr * av - h.y_rr * ar
-        d32 = -h.n_v - h.n_vv * av - h.n_rv * ar
-        d33 = -h.n_r - h.n_vr * av - h.n_rr * ar
-        x = -(-crb + ca) * r - d11 * u
-        y = -(m * u - cb) * r - d22 * v - d23 * r
-        n = -((crb - ca) * u + (-m * u + cb) * v) - d32 * v - d33 * r
-        return x, y, n
+        """-(C(nu) nu + D(nu) nu): what the water and the body's own inertia give back [N, N m]."""
+        x, y, n = self.model.hydro(nu[0], nu[1], nu[2])
+        return -x, -y, -n
 
     def accel(self, nu: Vec3, tau: Vec3, current_body: tuple[float, float] = (0.0, 0.0)) -> Vec3:
         """nu_dot from M nu_r_dot = tau - C(nu_r) nu_r - D(nu_r) nu_r, nu_dot = nu_r_dot + nu_c_dot.
@@ -221,29 +189,22 @@ def steady_surge_mps(thrust_n: float, x_u: float, x_uu: float, x_uuu: float = 0.
 # -- thrusters -------------------------------------------------------------
 
 def allocation_matrix(thrusters: Sequence[ThrusterConfig]) -> Array:
-    """B with tau = B f: column i = (cos a_i, sin a_i, x_i sin a_i - y_i cos a_i) (Fossen 2011,
-    Ch. 12, control allocation: a fixed thruster's force and its moment about CO).
+    """B with tau = B f (:func:`control.vessel_level.allocation_matrix`).
 
     >>> allocation_matrix([ThrusterConfig(-0.5, 0.1, 0.0)]).round(3).tolist()
     [[1.0], [0.0], [-0.1]]
     """
-    cols = [(math.cos(t.angle_rad), math.sin(t.angle_rad),
-             t.x_m * math.sin(t.angle_rad) - t.y_m * math.cos(t.angle_rad)) for t in thrusters]
-    return np.array(cols, dtype=float).T.reshape(3, len(cols))
+    return _allocation_matrix(thrusters)
 
 
 def allocate(thrusters: Sequence[ThrusterConfig], tau: Vec3) -> list[float]:
-    """A stand-in allocation: f = pinv(B) tau, each clipped to its range (no redistribution).
-
-    The boat computer's job (a proper one is constrained: Fossen 2011, Ch. 12); the plant
-    takes per-thruster set points.
+    """f = pinv(B) tau, each clipped to its range (:meth:`control.vessel_level.Thrusters.allocate`).
 
     >>> f = allocate([ThrusterConfig(-0.5, 0.1, 0.0), ThrusterConfig(-0.5, -0.1, 0.0)], (1.0, 0.0, 0.0))
     >>> [round(x, 6) for x in f]
     [0.5, 0.5]
     """
-    f = np.linalg.pinv(allocation_matrix(thrusters)) @ np.asarray(tau, dtype=float)
-    return [min(t.max_n, max(t.min_n, float(x))) for t, x in zip(thrusters, f)]
+    return Thrusters(thrusters).allocate(tau)
 
 
 def thrusters_step(thrust_n: list[float], set_n: Sequence[float],

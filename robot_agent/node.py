@@ -18,6 +18,13 @@ at the wheel rate. The base obeys the kind of command it got last: a VelocityCom
 the zeros of the watchdog: zero torque would let a robot coast on, the speed loop
 stops it, as the base does when its own watchdog trips. A torque command to a base
 in speed mode (``robot.command = "speed"``) is ignored.
+
+Boats (``plant.kind = "marine"``, :class:`BoatAgentNode`): WrenchCommand from the
+controller (surge, sway [N], yaw [N m] at the hull origin), scaled into what the boat's
+thrusters can give (``marine.boat.thrusters``, through the plant's own allocation,
+:class:`control.vessel_level.Thrusters`) and passed on at the wheel rate on the same
+key as a base's set points; zero after ``watchdog_s`` without a fresh command. A boat
+has no wheels: the ground robots' commands are refused and counted.
 """
 
 from __future__ import annotations
@@ -26,6 +33,7 @@ import math
 from typing import Any
 
 from control.robot_level import robot_level, saturate
+from control.vessel_level import Thrusters
 from testbed import keys
 from testbed.config import replace_path
 from testbed.impair import stable_seed
@@ -34,9 +42,11 @@ from testbed.messages import (
     HolonomicCommand,
     Odometry,
     PlateForce,
+    RunEvent,
     VelocityCommand,
     WheelCommand,
     WheelTorqueCommand,
+    WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, period_ns
 from testbed.scenario import Scenario
@@ -168,7 +178,69 @@ class RobotAgentNode(Node):
         return []
 
 
+class BoatAgentNode(RobotAgentNode):
+    """One boat's computer (``plant.kind = "marine"``): its fender load cell as the force
+    sensor, WrenchCommand in, the saturated wrench out to the plant, the same watchdog.
+
+    ``refused`` counts commands it cannot execute, per reason (``not_a_boat_command``: a
+    wheeled robot's command); ``clipped`` the wrench commands it had to scale down. The
+    first refusal of each reason is a ``command_refused`` run event at once, and the
+    counts a ``command_summary`` at stop.
+    """
+
+    def __init__(self, sc: Scenario, robot_id: int) -> None:
+        super().__init__(sc, robot_id)
+        self.thrusters = Thrusters(sc.marine.boat.thrusters)  # as the plant allocates
+        self.wrench = (0.0, 0.0, 0.0)  # the last command, saturated [N, N, N m]
+        self.refused: dict[str, int] = {}
+        self.commands = 0
+        self.clipped = 0
+
+    def subscriptions(self) -> list[str]:
+        return [keys.plate(self.run, self.id), self._cmd_key]  # a boat has no wheel odometry
+
+    def timers(self) -> list[Timer]:
+        return [Timer("thrust", period_ns(self.cfg.wheel_rate_hz)),
+                Timer("force", period_ns(self.cfg.sensor.rate_hz))]
+
+    def on_message(self, key: str, msg: Any, now_ns: int) -> list[Out]:
+        if isinstance(msg, PlateForce) and msg.robot_id == self.id:
+            self.sensor.sample(msg.force_n, now_ns)
+        elif isinstance(msg, WrenchCommand) and msg.robot_id == self.id:
+            self.wrench, scale = self.thrusters.saturate((msg.surge_n, msg.sway_n, msg.yaw_nm))
+            self.commands += 1
+            self.clipped += int(scale < 1.0)
+            self.last_cmd_ns = now_ns
+        elif isinstance(msg, (VelocityCommand, HolonomicCommand, WheelTorqueCommand)):
+            return self._refuse("not_a_boat_command", f"{type(msg).__name__} on {key}: a boat "
+                                "takes WrenchCommand", now_ns)
+        return []
+
+    def _refuse(self, reason: str, detail: str, now_ns: int) -> list[Out]:
+        n = self.refused[reason] = self.refused.get(reason, 0) + 1
+        if n > 1:
+            return []
+        k = keys.events(self.run, self.name)
+        return [(k, RunEvent(now_ns, self.next_seq(k), "command_refused", f"{reason}: {detail}"))]
+
+    def on_timer(self, name: str, now_ns: int) -> list[Out]:
+        if name == "thrust":
+            wrench = (0.0, 0.0, 0.0) if self._stale(now_ns) else self.wrench
+            k = keys.wheels(self.run, self.id)
+            return [(k, WrenchCommand(now_ns, self.next_seq(k), self.id, *wrench))]
+        return super().on_timer(name, now_ns)
+
+    def on_stop(self, now_ns: int) -> list[Out]:
+        refused = ", ".join(f"{r} {n}" for r, n in sorted(self.refused.items())) or "none"
+        k = keys.events(self.run, self.name)
+        return [(k, RunEvent(now_ns, self.next_seq(k), "command_summary",
+                             f"{self.commands} wrench commands, {self.clipped} scaled down "
+                             f"to the thrusters' reach; refused: {refused}"))]
+
+
 def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:
     if robot_id is None:
         raise ValueError("robot_agent needs --robot-id")
+    if sc.plant.kind == "marine":
+        return BoatAgentNode(sc, robot_id)
     return RobotAgentNode(sc, robot_id)

@@ -110,10 +110,13 @@ KEY_TABLE: list[tuple[str, str, str, str]] = [
     ("tb/<run>/plant/truth", "TruthState", "plant", "tracker, recorder"),
     ("tb/<run>/plant/robot/<id>/plate", "PlateForce", "plant", "robot_<id>"),
     ("tb/<run>/plant/robot/<id>/odom", "Odometry", "plant", "robot_<id>"),
-    ("tb/<run>/robot/<id>/wheels", "WheelCommand or WheelTorqueCommand", "robot_<id>", "plant"),
+    # a boat's actuation (plant.kind = "marine") goes on its robot's wheels key as a wrench
+    ("tb/<run>/robot/<id>/wheels", "WheelCommand or WheelTorqueCommand or WrenchCommand",
+     "robot_<id>", "plant"),
     ("tb/<run>/robot/<id>/force", "ForceReading", "robot_<id>", "controller"),
     ("tb/<run>/robot/<id>/odom", "Odometry", "robot_<id>", "controller"),
-    ("tb/<run>/robot/<id>/cmd", "VelocityCommand or HolonomicCommand or WheelTorqueCommand",
+    ("tb/<run>/robot/<id>/cmd",
+     "VelocityCommand or HolonomicCommand or WheelTorqueCommand or WrenchCommand",
      "controller", "robot_<id>"),
     ("tb/<run>/tracker/<body>", "TrackedPose", "tracker", "controller"),
     ("tb/<run>/controller/status", "ControllerStatus", "controller", "launcher, recorder"),
@@ -164,7 +167,7 @@ def expected(key: str) -> Expected:
 
     >>> e = expected("tb/paper-t0/robot/2/cmd")
     >>> sorted(e.schemas), e.ids
-    (['tb.HolonomicCommand', 'tb.VelocityCommand', 'tb.WheelTorqueCommand'], {'robot_id': 2})
+    (['tb.HolonomicCommand', 'tb.VelocityCommand', 'tb.WheelTorqueCommand', 'tb.WrenchCommand'], {'robot_id': 2})
     >>> expected("tb/r/tracker/box").ids
     {'body': 'box'}
     >>> expected("tb/r/robot/2/force").publisher, expected("tb/r/admin/set").publisher

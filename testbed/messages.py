@@ -187,6 +187,28 @@ class WheelTorqueCommand:
     right_nm: float = field(metadata=TORQUE)
 
 
+# a boat's thrust [N] and yaw moment [N m]: a model boat has ~2 N, a harbour tug's bollard
+# pull is under 1e6 N at a lever of tens of metres
+THRUST = _range(ge=-1e6, le=1e6)
+THRUST_MOMENT = _range(ge=-1e8, le=1e8)
+
+
+@dataclass(frozen=True, slots=True)
+class WrenchCommand:
+    """Controller -> robot agent, and robot agent -> plant (``plant.kind = "marine"``):
+    the force and moment a boat's thrusters are to give, body frame at the hull origin
+    CO: ``surge_n`` forward, ``sway_n`` to port, ``yaw_nm`` counter-clockwise. The agent
+    scales it into what the thrusters can give (direction kept) and holds it until its
+    watchdog; the boat's computer allocates it to its thrusters."""
+
+    stamp_ns: int = field(metadata=STAMP)
+    seq: int = field(metadata=COUNT)
+    robot_id: int = field(metadata=ROBOT_ID)
+    surge_n: float = field(metadata=THRUST)
+    sway_n: float = field(metadata=THRUST)
+    yaw_nm: float = field(metadata=THRUST_MOMENT)
+
+
 @dataclass(frozen=True, slots=True)
 class ControllerStatus:
     """Controller internals, every tick (paper's symbols in the names)."""
@@ -353,6 +375,7 @@ MESSAGE_TYPES: dict[str, tuple[type, int]] = {
     "tb.HolonomicCommand": (HolonomicCommand, 1),
     "tb.WheelCommand": (WheelCommand, 1),
     "tb.WheelTorqueCommand": (WheelTorqueCommand, 1),
+    "tb.WrenchCommand": (WrenchCommand, 1),
     "tb.ControllerStatus": (ControllerStatus, 1),
     "tb.Heartbeat": (Heartbeat, 1),
     "tb.LinkStats": (LinkStats, 1),
@@ -381,6 +404,7 @@ MAX_BYTES: dict[str, int] = {
     "tb.HolonomicCommand": 256,
     "tb.WheelCommand": 256,
     "tb.WheelTorqueCommand": 256,
+    "tb.WrenchCommand": 256,
     "tb.ControllerStatus": 4 * KiB,
     "tb.Heartbeat": 256,
     "tb.LinkStats": 512,

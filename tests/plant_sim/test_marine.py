@@ -189,7 +189,8 @@ def test_wave_drift_and_wind_drive_a_lone_barge_to_their_balance_with_drag():
 def test_the_plant_node_runs_the_marine_scenario():
     sc = load_scenario("deploy/scenarios/marine.toml")
     node = PlantNode(sc, (0.0, 0.0, 0.0))
-    assert isinstance(node.world, MarineWorld) and node.subscriptions() == []
+    assert isinstance(node.world, MarineWorld)
+    assert node.subscriptions() == [f"tb/marine/robot/{i}/wheels" for i in (1, 2, 3)]
     out = []
     for k in range(1, round(1.2 * sc.plant.rate_hz) + 1):
         out += node.on_timer("step", k * 4_166_667)

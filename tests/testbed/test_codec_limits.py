@@ -34,6 +34,7 @@ from testbed.messages import (
     VelocityCommand,
     WheelCommand,
     WheelTorqueCommand,
+    WrenchCommand,
 )
 
 T = 1_760_000_000_123_456_789  # a wall-clock stamp (the Zenoh runtime): 9-byte ints
@@ -63,6 +64,7 @@ REALISTIC_MAX = {
     "tb.TruthState": TruthState(T, BIG, tuple(BodyState(f"fender_{i:02d}_starboard", F, F, F, F, F, F)
                                               for i in range(21))),
     "tb.PlateForce": PlateForce(T, BIG, 64, F, F, True),
+    "tb.WrenchCommand": WrenchCommand(T, BIG, 64, F, F, F),
     "tb.Odometry": Odometry(T, BIG, 64, F, F, F, F, F),
     "tb.ForceReading": ForceReading(T, BIG, 64, F),
     "tb.TrackedPose": TrackedPose(T, BIG, "robot_10_plate", F, F, F, ((F, F),) * 8, ((F, F),) * 8),
