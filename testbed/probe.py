@@ -49,14 +49,18 @@ class Sink(Node):
     name = "rx"
     checks_order = False  # it measures the link: reordered and duplicated copies count
 
-    def __init__(self) -> None:
+    def __init__(self, on_first: Any = None) -> None:
+        """``on_first(stamp_ns)``: called with the first delivery's stamp (its send time)."""
         super().__init__()
         self.got: list[tuple[int, int]] = []
+        self.on_first = on_first
 
     def subscriptions(self) -> list[str]:
         return [PROBE_KEY]
 
     def on_message(self, key: str, msg: Any, now_ns: int) -> list[Out]:
+        if not self.got and self.on_first is not None:
+            self.on_first(msg.stamp_ns)
         self.got.append((msg.seq, now_ns - msg.stamp_ns))
         return []
 
@@ -94,8 +98,16 @@ def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_0
     from testbed.transport.zenoh import ZenohArgs, ZenohRunner, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    rx = Sink()
     links = LinkTable(links_for(profile), seed, time.time_ns())
+
+    def first_send(stamp_ns: int) -> None:
+        # outages count from the first send, whatever the child took to start (seconds,
+        # on a loaded machine); an outage never starts at 0, so the first copy is not in it
+        links.epoch_ns = stamp_ns
+        for lk in links.links.values():  # the link of that first copy already exists
+            lk.epoch_ns = stamp_ns
+
+    rx = Sink(first_send)
     with open_session(ZenohArgs(mode="peer", listen=(endpoint,))) as s:
         runner = ZenohRunner(rx, s, links, PROBE_RUN)
         th = threading.Thread(target=runner.run, kwargs={"install_signals": False})
@@ -103,8 +115,7 @@ def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_0
         ctx = mp.get_context("spawn")
         proc = ctx.Process(target=_pinger_process, args=(endpoint, count, period_ns, 0.2))
         proc.start()
-        # outages count from the first send: the child waits 0.3 s after connecting
-        links.epoch_ns = time.time_ns() + 300_000_000
+        links.epoch_ns = time.time_ns() + 300_000_000  # until the first send says when
         side = threading.Thread(target=during, args=(endpoint,)) if during else None
         if side:
             side.start()
