@@ -454,17 +454,19 @@ def track(pose: tuple[float, float, float], path: Sequence[Point], heading_rad: 
     gx, gy = path[-1]
     d_end = math.hypot(gx - x, gy - y)
     w_max = p.omega_max_radps
-    if d_end <= p.pos_tol_m:
-        err = wrap_angle(heading_rad - th)
-        if abs(err) <= p.heading_tol_rad:
-            return Track(0.0, 0.0, True)
-        return Track(0.0, max(-w_max, min(w_max, p.k_heading_per_s * err)), False)
     drive = wrap_angle(th + math.pi) if reverse else th
     cx, cy = _carrot(path, x, y, p.lookahead_m)
     ell = math.hypot(cx - x, cy - y)
     if ell < 1e-9:
         cx, cy, ell = gx, gy, d_end
     alpha = wrap_angle(math.atan2(cy - y, cx - x) - drive)
+    # within three tolerances of the end, an end behind the robot counts as reached (it
+    # has passed it): from a noisy estimate its direction is noise, and turning to it spins
+    if d_end <= p.pos_tol_m or (d_end <= 3.0 * p.pos_tol_m and abs(alpha) > math.pi / 2):
+        err = wrap_angle(heading_rad - th)
+        if abs(err) <= p.heading_tol_rad:
+            return Track(0.0, 0.0, True)
+        return Track(0.0, max(-w_max, min(w_max, p.k_heading_per_s * err)), False)
     if abs(alpha) > p.turn_in_place_rad:
         return Track(0.0, max(-w_max, min(w_max, p.k_heading_per_s * alpha)), False)
     v = max(p.v_min_mps, min(p.v_max_mps, p.k_v_per_s * d_end)) * math.cos(alpha)

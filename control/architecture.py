@@ -162,8 +162,8 @@ def _ride_the_turn(cluster: Cluster, hout: HybridOutput, r_obj: Array, kappa_1pm
 def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state: HybridState,
                       box_world: tuple[float, float, float], box_vel_world: tuple[float, float, float],
                       robots_world: list[tuple[float, float, float]], plate_forces_n: Array,
-                      dt_s: float, formation: Formation | None = None
-                      ) -> tuple[ArchitectureState, TickOutput]:
+                      dt_s: float, formation: Formation | None = None,
+                      force_scale: float = 1.0) -> tuple[ArchitectureState, TickOutput]:
     """One controller tick.
 
     ``box_world`` = (x, y, heading), ``box_vel_world`` = (vx, vy, omega);
@@ -174,7 +174,9 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
     paper's, two plates on the rear face at ``p.c_d``); poses, c, r_dot and the cluster
     vectors are then in its push frame {P} (the path law steers {P}'s x axis along the
     path), and the gains must have the cluster's 3 N entries
-    (:func:`control.formation.spread_gains`).
+    (:func:`control.formation.spread_gains`). ``force_scale``: sigma in [0, 1] on the
+    object's force and torque demand, tau_d = sigma tau_d (the task's engage ramp,
+    :mod:`control.task`).
     """
     fm = formation if formation is not None else Formation()
     s_prev = state.progress_m if isinstance(state, ArchitectureState) else None
@@ -194,6 +196,8 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
     forced = np.array(p.hybrid.selection) == 0.0
     c_d[forced] = c[forced]  # force-controlled dimensions have no pose set point
     tau_d = desired_cluster_force(pout.tau, cluster.dof)
+    if force_scale != 1.0:
+        tau_d = tau_d * force_scale
     f = robot_forces_from_plates(np.asarray(plate_forces_n, dtype=float),
                                  np.asarray(fm.normals_rad, dtype=float))
     jinv = cluster.jacobian_inverse(c)  # once per tick: eqs. (10) and (14) share it

@@ -66,10 +66,13 @@ class HybridParams:
     def __post_init__(self) -> None:
         # 6 for the paper's two robots; 3 N for N (control.formation.spread_gains)
         n = len(self.selection)
-        for name in ("kp_force", "kff", "kp_pos", "ki_pos", "selection", "pos_rate_max"):
-            if len(getattr(self, name)) != n or n < 6 or n % 3:
-                raise ValueError(f"{name} needs 6 values (one per cluster dimension of two "
-                                 "robots; 3 N for N), as many as selection")
+        if n < 6 or n % 3:
+            raise ValueError(f"selection needs 6 values (one per cluster dimension of two "
+                             f"robots; 3 N for N), got {n}")
+        for name in ("kp_force", "kff", "kp_pos", "ki_pos", "pos_rate_max"):
+            if len(getattr(self, name)) != n:
+                raise ValueError(f"{name} needs {n} values, as many as selection (6 for two "
+                                 "robots, 3 N for N)")
         if any(s not in (0.0, 1.0) for s in self.selection):
             raise ValueError("selection entries must be 0 (force) or 1 (position)")
 

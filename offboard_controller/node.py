@@ -46,6 +46,7 @@ from control.robot_level import (
 )
 from control.setpoints import InfeasiblePushError
 from offboard_controller.estimation import BodyEstimator, fuse_contact_heading
+from offboard_controller.task_runner import TaskRunner
 from testbed import keys
 from testbed.config import ConfigError
 from testbed.messages import (
@@ -56,6 +57,7 @@ from testbed.messages import (
     RunEvent,
     TrackedPose,
     VelocityCommand,
+    WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
 from testbed.placement import formation_for, replanned_formation
@@ -108,6 +110,11 @@ class ControllerNode(Node):
         self.masses = object_masses(sc.object_spec)
         self.parts = list(BODY_NAMES[:len(self.masses)])
         self.bodies = [*self.parts, *[f"robot_{i}" for i in sc.robot_ids]]
+        self.marine: Any = None  # boats: their model and thrusters (offboard_controller.marine)
+        if sc.plant.kind == "marine":
+            from offboard_controller.marine import MarineController
+
+            self.marine = MarineController(sc)
         self.est = {b: self._estimator(b) for b in self.bodies}
         self.forces: dict[int, ForceReading] = {}
         # input name ("box", "robot_1", "force_1", ...) -> (stamp_ns, arrival_ns) of the last used
@@ -126,6 +133,9 @@ class ControllerNode(Node):
         self.contact = {i: ContactState() for i in sc.robot_ids}
         self.contact_lost: dict[int, tuple[int, str]] = {}  # re-engaging: since [ns], why
         self.slots = self._slots()
+        # the task state machine: robots that start away from the object approach it first
+        self.task = (TaskRunner(sc, self.cfg.task)
+                     if self.cfg.task.enabled or sc.placement.mode == "scattered" else None)
 
     def _slots(self) -> dict[int, FaceSlot]:
         """Each robot's pushing position in {O}: plate flat on the rear face at y_c +- d."""
@@ -148,6 +158,10 @@ class ControllerNode(Node):
         return ["tracker", *[f"robot_{i}" for i in self.sc.robot_ids]]
 
     def _estimator(self, body: str) -> BodyEstimator:
+        if self.sc.plant.kind == "marine" and body not in BODY_NAMES:
+            from offboard_controller.marine import boat_estimator  # a boat drifts sideways
+
+            return boat_estimator(self.cfg, self.sc.tracker.sigma_m)
         return BodyEstimator(self.cfg.estimator, self.sc.tracker.sigma_m, body in BODY_NAMES)
 
     def on_peer(self, peer: str, alive: bool, now_ns: int) -> list[Out]:
@@ -222,6 +236,9 @@ class ControllerNode(Node):
         out: list[Out] = []
         for idx, i in enumerate(self.active):
             k = keys.cmd(self.run, i)
+            if self.marine is not None:  # a hold: boats take wrenches, no thrust is a stop
+                out.append((k, WrenchCommand(now_ns, self.next_seq(k), i, 0.0, 0.0, 0.0)))
+                continue
             if self.cfg.command == "holonomic":
                 out.append((k, HolonomicCommand(now_ns, self.next_seq(k), i,
                                                 float(rdot[3 * idx]), float(rdot[3 * idx + 1]))))
@@ -243,20 +260,28 @@ class ControllerNode(Node):
         ev = RunEvent(now_ns, self.next_seq(k), "hold" if reason else "resume", reason or "")
         return [(k, ev)]
 
+    def _done(self) -> bool:
+        """What the status reports as ``path_done``: the path law's end, and with the task
+        the formation parked clear of the object (the launcher ends the trial on it)."""
+        return self.path_done and (self.task is None or self.task.phase == "PARKED")
+
     def _hold(self, now_ns: int, reason: str, ages: list[float],
-              cmds: tuple[list[tuple[float, float]], Any] | None = None) -> list[Out]:
-        """Hold the push: zero commands, or ``cmds`` (unicycle, holonomic) while re-engaging."""
+              cmds: tuple[list[tuple[float, float]], Any] | None = None,
+              event: bool = True) -> list[Out]:
+        """Hold the push: zero commands, or ``cmds`` (unicycle, holonomic) while re-engaging
+        or while the task drives the robots (``event`` False: a phase of the task, reported
+        by its own run events, is no hold)."""
         n = len(self.active)
         self.stall.reset()  # a push interrupted by a hold is a new push afterwards
         # the robots stand still: their plates go slack, which is no loss of the face
         self.contact = {i: replace(c, low_since_s=None) for i, c in self.contact.items()}
-        out = self._transition(now_ns, reason)
+        out = self._transition(now_ns, reason) if event else []
         v, rdot = cmds if cmds is not None else ([(0.0, 0.0)] * n, np.zeros(3 * n))
         out += self._commands(now_ns, v, rdot)
         k = keys.status(self.run)
         finite = tuple(min(a, 1e9) for a in ages)
         out.append((k, ControllerStatus(now_ns, self.next_seq(k), 0.0, 0.0, 0.0, 0.0,
-                                        self.path_done, *(self.zeros,) * 6,
+                                        self._done(), *(self.zeros,) * 6,
                                         vec(self.cfg.hybrid.selection), (0.0, 0.0, 0.0), True,
                                         reason, finite)))
         return out
@@ -335,7 +360,7 @@ class ControllerNode(Node):
         gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
                 and now_ns - self.lost_at.get(f"robot_{i}", now_ns) >= after_ns]
         if (not gone or len(self.active) - len(gone) < 2 or self.sc.placement.mode != "optimised"
-                or len(self.hybrid6.selection) != 6):
+                or len(self.hybrid6.selection) != 6 or self.task is not None):
             return []
         survivors = [i for i in self.active if i not in gone]
         k = keys.events(self.run, self.name)
@@ -380,7 +405,22 @@ class ControllerNode(Node):
         box = object_pose([self.est[p].pose(now_ns) for p in self.parts], self.masses)
         robots = [self.est[f"robot_{i}"].pose(now_ns) for i in self.active]
         events: list[Out] = []
-        if not self.path_done:
+        scale = 1.0  # the task's force ramp on the hybrid law's demand
+        if self.task is not None:
+            t_out, texts = self.task.step((now_ns - (self.t0_ns or 0)) * 1e-9, box, robots,
+                                          [self.forces[i].force_n for i in self.active],
+                                          [f"robot_{i}" not in self.dead_peers for i in self.active],
+                                          self.path_done)
+            k = keys.events(self.run, self.name)
+            events = [(k, RunEvent(now_ns, self.next_seq(k), "task", t)) for t in texts]
+            if t_out.phase == "FAILED":
+                return events + self._hold(now_ns, f"task failed: {self.task.reason}", ages)
+            if any(r.kind != "hybrid" for r in t_out.robots):  # approach, creep, back off, park
+                cmds = [r.command or (0.0, 0.0) for r in t_out.robots]
+                return events + self._hold(now_ns, f"task {t_out.phase}: {self.task.reason}",
+                                           ages, (cmds, np.zeros(self.cluster.dof)), event=False)
+            scale = t_out.force_scale
+        elif not self.path_done:
             events = self._supervise_contact(now_ns, box, robots)
             if any(c.phase != "engaged" for c in self.contact.values()):
                 return events + self._reengage(now_ns, box, robots, ages)
@@ -389,14 +429,19 @@ class ControllerNode(Node):
             from offboard_controller.dynamic import dynamic_tick
 
             return events + dynamic_tick(self, now_ns, box, robots, forces, ages)
+        if self.sc.plant.kind == "marine":  # boats: the cluster law, then each hull's velocity law
+            from offboard_controller.marine import marine_tick
+            return events + marine_tick(self, now_ns, box, robots, forces, ages)
         try:
             # the controller's table is the laws' parameters (ControllerConfig extends them)
             self.state, out = architecture_tick(self.cluster, self.path, self.cfg, self.state,
                                                 box, self.est["box"].velocity(now_ns), robots,
-                                                forces, 1.0 / self.cfg.rate_hz, self.formation)
+                                                forces, 1.0 / self.cfg.rate_hz, self.formation,
+                                                scale)
         except SingularConfigurationError as exc:
             return events + self._hold(now_ns, f"singular: {exc}", ages)
-        self.path_done = out.path.done
+        # with the task the end latches: the disengage that follows must not undo it
+        self.path_done = out.path.done or (self.task is not None and self.path_done)
         w = self.stall.update((now_ns - (self.t0_ns or 0)) * 1e-9, out.path.progress_m, out.path.e_ct_m,
                               float(out.tau_m[0]), float(out.tau_d[0]))
         if w is not None and w.stalled:
@@ -408,7 +453,7 @@ class ControllerNode(Node):
         k = keys.status(self.run)
         result.append((k, ControllerStatus(
             now_ns, self.next_seq(k), out.path.e_ct_m, out.path.theta_p_rad, out.path.theta_d_rad,
-            out.path.progress_m, out.path.done, vec(out.tau_d), vec(out.tau_m), vec(out.c),
+            out.path.progress_m, self._done(), vec(out.tau_d), vec(out.tau_m), vec(out.c),
             vec(out.c_d), vec(out.hybrid.cdot_f), vec(out.hybrid.cdot_p),
             vec(self.cfg.hybrid.selection), box, False, "", tuple(ages))))
         return result

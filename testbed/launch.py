@@ -107,8 +107,10 @@ class Monitor:
             return
         if st.path_done:
             self.done, self.ended = True, "end of path"
-        elif st.holding and st.hold_reason.endswith("(no more retries)"):
-            # a push that cannot move the box: more of the same is no experiment
+        elif st.holding and (st.hold_reason.endswith("(no more retries)")
+                             or st.hold_reason.startswith("task failed")):
+            # a push that cannot move the box, a mission that failed: more of the same is
+            # no experiment
             self.done, self.ended = True, st.hold_reason
 
 

@@ -86,18 +86,30 @@ def factory_for(spec: str, where: str = "module") -> NodeFactory:
 
 def check_builtin_controller(sc: Scenario) -> None:
     """What the built-in controller cannot drive fails at load, naming the key, instead
-    of mid-run: it pushes ground robots already placed at their contacts (the approach
-    task is not wired in), N robots on the faces ``placement`` gives; the dynamic
-    controller and contact recovery only the paper's two robots on the rear face."""
+    of mid-run: it pushes ground robots, N on the faces ``placement`` gives (scattered
+    robots approach them first: the task state machine); the dynamic controller and
+    contact recovery only the paper's two robots on the rear face."""
     if sc.controller.module not in ("", BUILTIN["controller"]):
         return
-    if sc.plant.kind != "ground":
-        raise ConfigError(f"plant.kind: the controller drives ground robots (the boats' "
-                          f"closed loop is not in yet), got {sc.plant.kind!r}")
+    if sc.plant.kind == "marine":  # the boats' loop (offboard_controller.marine)
+        if sc.controller.kind != "kinematic":
+            raise ConfigError("controller.kind: the boats run the cluster law with each hull's "
+                              "velocity law (controller.vessel); expected \"kinematic\" here")
+        if sc.controller.contact.enabled or sc.controller.task.enabled:
+            key = "contact" if sc.controller.contact.enabled else "task"
+            raise ConfigError(f"controller.{key}.enabled: it drives ground robots to their "
+                              "faces with unicycle commands; expected false for boats")
+    elif sc.plant.kind != "ground":
+        raise ConfigError(f"plant.kind: the controller drives ground robots or boats, got "
+                          f"{sc.plant.kind!r}")
     mode = sc.placement.mode
-    if mode == "scattered":
-        raise ConfigError("placement.mode: the controller starts with the plates at their "
-                          "contacts (its approach task is not wired in), got 'scattered'")
+    task = sc.controller.task.enabled or mode == "scattered"
+    if task and sc.controller.command != "velocity":
+        raise ConfigError("controller.command: the task state machine drives the robots with "
+                          f"unicycle commands; expected \"velocity\", got {sc.controller.command!r}")
+    if task and sc.controller.contact.enabled:
+        raise ConfigError("controller.contact.enabled: the task state machine re-engages a "
+                          "lost face itself; expected false")
     if sc.robots < 2:
         raise ConfigError(f"robots: a cluster needs at least 2 robots, got {sc.robots}")
     n6 = len(sc.controller.hybrid.selection)

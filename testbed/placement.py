@@ -43,7 +43,7 @@ from control.setpoints import (
 )
 from testbed.config import ConfigError
 from testbed.impair import stable_seed
-from testbed.scenario import PathConfig, PlacementConfig, RobotConfig, Scenario
+from testbed.scenario import MarineConfig, PathConfig, PlacementConfig, RobotConfig, Scenario
 from testbed.shapes import (
     ObjectSpec,
     Pose,
@@ -151,6 +151,8 @@ def formation_for(sc: Scenario) -> Formation:
     {O} (``"explicit"``), each plate pushing along its robot's heading. {P}'s origin is
     the object's mass centre (both parts', for a hinged object)."""
     mode, n = sc.placement.mode, sc.robots
+    if sc.plant.kind == "marine":  # the boats' start, abreast on the stern, fenders along +x
+        return _formation(sc, boat_offsets(sc.marine, n), [0.0] * n)
     if mode == "paper":
         return Formation((0.0,) * n)
     direction = sc.placement.direction_rad
@@ -165,6 +167,20 @@ def formation_for(sc: Scenario) -> Formation:
         local = [pose for pose, _ in planned]
         normals = [wrap_angle(n - direction) for _, n in planned]
     return _formation(sc, local, normals)
+
+
+def boat_offsets(cfg: MarineConfig, n: int) -> list[Pose]:
+    """The boats' start in the barge's frame (origin at its CG): abreast behind its stern,
+    fenders 1 cm off it, ``boat_spacing_m`` apart, robot 1 on the right; each pose is a
+    boat's CG (the marine world's body origin and the tracker's point).
+
+    >>> [tuple(round(v, 4) for v in p) for p in boat_offsets(MarineConfig(), 2)]
+    [(-1.8315, -0.2, 0.0), (-1.8315, 0.2, 0.0)]
+    """
+    b, s = cfg.boat, cfg.barge
+    # the stern lies L/2 behind the barge's CO, which lies xg behind its CG
+    x_co = -(s.length_m / 2 + s.xg_m + b.fender.depth_m + b.length_m / 2 + 0.01)
+    return [(x_co + b.xg_m, (i - (n - 1) / 2) * cfg.boat_spacing_m, 0.0) for i in range(n)]
 
 
 def replanned_formation(sc: Scenario, survivors: Sequence[int]) -> Formation:
@@ -184,12 +200,17 @@ def replanned_formation(sc: Scenario, survivors: Sequence[int]) -> Formation:
                       [wrap_angle(n - sc.placement.direction_rad) for _, n in planned])
 
 
+def object_com_m(sc: Scenario) -> tuple[float, float]:
+    """The object's mass centre in {O} at hinge angle 0 [m]: what the controller steers
+    (:func:`testbed.shapes.object_pose`), the origin of its push frame {P}."""
+    x, y, _ = object_pose([b.com_pose for b in body_shapes(sc.object_spec)],
+                          object_masses(sc.object_spec))
+    return x, y
+
+
 def _formation(sc: Scenario, local: list[Pose], normals: list[float]) -> Formation:
     direction = sc.placement.direction_rad
-    # the controller steers the object's mass centre (testbed.shapes.object_pose), not {O}'s
-    # origin: {P} is there (at hinge angle 0)
-    cx, cy, _ = object_pose([b.com_pose for b in body_shapes(sc.object_spec)],
-                            object_masses(sc.object_spec))
+    cx, cy = object_com_m(sc)
     poses_p = [v for x, y, h in local for v in to_push_frame(x - cx, y - cy, h, direction)]
     try:
         return formation_from_poses(np.array(poses_p), tuple(normals), direction)

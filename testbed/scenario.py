@@ -20,6 +20,8 @@ from control.architecture import ArchitectureParams
 from control.dynamic import DynamicParams
 from control.progress import StallParams
 from control.robot_level import ContactParams, RobotLevelParams
+from control.task import TaskParams
+from control.vessel_level import VelocityGains
 from testbed.bounds import bounded
 from testbed.config import (
     ConfigError,
@@ -452,6 +454,32 @@ class DynamicConfig(DynamicParams):
 
 
 @dataclass(frozen=True, slots=True)
+class TaskConfig(TaskParams):
+    """The task state machine (control.task): approach the contacts, engage, transport,
+    re-engage, disengage and park (offboard_controller.task_runner). ``enabled``: run it
+    (``placement.mode = "scattered"`` always does: the robots start away from the object);
+    a plate reading ``contact_force_n`` [N] or more is in contact."""
+
+    enabled: bool = False
+    contact_force_n: float = bounded(8.0, gt=0, le=1000)
+
+
+@dataclass(frozen=True, slots=True)
+class VesselControlConfig(VelocityGains):
+    """``[controller.vessel]`` (``plant.kind = "marine"``, offboard_controller.marine): each
+    boat's model-based velocity loop, :func:`control.vessel_level.velocity_to_wrench` with
+    bandwidths ``k_surge``, ``k_sway``, ``k_yaw`` [1/s] on ``[marine.boat]``'s own model;
+    ``sigma_acc_mps2``, ``sigma_alpha_radps2``: the process noise of each boat's
+    constant-velocity filter (a boat has no odometry; its velocity is the filter's);
+    ``fender_ff`` adds the boat's fender reading to its surge (the contact force it
+    pushes against, measured)."""
+
+    sigma_acc_mps2: float = bounded(0.1, gt=0)
+    sigma_alpha_radps2: float = bounded(0.1, gt=0)
+    fender_ff: bool = True
+
+
+@dataclass(frozen=True, slots=True)
 class ControllerConfig(ArchitectureParams):
     """The laws' parameters ``path``, ``hybrid``, ``robot`` and ``c_d`` (with their ranges and
     the check of d) are :class:`control.architecture.ArchitectureParams`' own, so the node
@@ -467,10 +495,12 @@ class ControllerConfig(ArchitectureParams):
     # a robot lost this long [s] leaves the formation and the others re-plan (N >= 3 on
     # optimised contacts; offboard_controller.node); longer than the run: hold for it instead
     replan_after_s: float = bounded(2.0, gt=0)
+    task: TaskConfig = field(default_factory=lambda: TaskConfig())  # approach .. park
     # "kinematic": the paper's resolved-rate Fig. 2; "dynamic": the model-based cluster
     # controller (offboard_controller.dynamic) on torque-driven bases (robot.command)
     kind: Literal["kinematic", "dynamic"] = "kinematic"
     dynamic: DynamicConfig = field(default_factory=DynamicConfig)
+    vessel: VesselControlConfig = field(default_factory=VesselControlConfig)  # the boats' loop
 
 
 @dataclass(frozen=True, slots=True)

@@ -110,7 +110,7 @@ def test_spread_gains_keeps_3n_vectors_and_a_formation_needs_two_distinct_robots
     g9 = spread_gains(PAPER_GAINS, 3)
     assert len(g9.kp_force) == 9 and spread_gains(g9, 3) is g9
     assert g9.selection == (0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    with pytest.raises(ValueError, match="kp_force needs 6 values"):
+    with pytest.raises(ValueError, match="kp_force needs 9 values"):
         replace(g9, kp_force=(0.0,) * 6)
     with pytest.raises(ValueError, match="must not all stand at one point"):
         formation_from_poses(np.zeros(6), (0.0, 0.0), 0.0)

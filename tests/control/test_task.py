@@ -159,10 +159,10 @@ def test_a_robot_losing_contact_in_transport_reengages_alone_and_the_push_resume
     st, outs, events = run(st, t1, t1 + DT, poses, contact=lost1)
     assert "robot_1: backed off the face" in events
     assert "robot_1: drives back to its standoff pose" in events
-    assert [r.mode for r in st.robots] == ["hold", "approach", "hold"]
-    assert to_frame(*outs[-1][1].robots[1].target_world, frame=OBJ) == pytest.approx(STAND[1])
-    poses[1] = STAND[1]
-    st, outs, events = run(st, t1 + 2 * DT, t1 + 2 * DT, poses, contact=lost1)
+    # the standoff pose is behind it, within three arrival tolerances (it backed off past
+    # it): reached at once (control.approach.track), and all creep in
+    gap = math.hypot(bx - STAND[1][0], by - STAND[1][1])
+    assert P.approach.pos_tol_m < gap <= 3 * P.approach.pos_tol_m
     assert st.phase == "ENGAGE" and st.transition_reason == "robot_1 back at the standoff pose"
     assert [o.kind for o in outs[-1][1].robots] == ["creep"] * 3  # the holders press again
     t2 = t1 + 3 * DT

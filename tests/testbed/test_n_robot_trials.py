@@ -40,3 +40,20 @@ def test_a_lost_robot_holds_the_push_for_good_when_re_planning_is_off() -> None:
                                        ["controller.replan_after_s=1e6", "run.duration_s=45.0"]), 1)
     o = run_sim_trial(sc, pose, None, log=False)
     assert not o.metrics.converged and o.events.held_at_end.startswith("peer lost: robot_2")
+
+
+def test_scattered_robots_approach_engage_push_and_park(tmp_path) -> None:
+    """The task state machine in the controller: from 2-5 m away the robots reach their
+    contacts, the push ramps up, and the trial ends once they are parked clear of the box."""
+    from testbed.mcaplog import read_messages
+    from testbed.messages import RunEvent
+
+    sc, pose = for_trial(load_scenario("deploy/scenarios/scattered_approach.toml"), 4)
+    o = run_sim_trial(sc, pose, tmp_path / "t.mcap")
+    assert (o.metrics.converged, o.ended) == (True, "end of path"), o.metrics
+    with open(o.mcap, "rb") as f:
+        phases = [m.detail.split(":")[0] for _, m in read_messages(f)
+                  if isinstance(m, RunEvent) and m.kind == "task" and "->" in m.detail]
+    assert phases == ["START -> APPROACH", "APPROACH -> ENGAGE", "ENGAGE -> TRANSPORT",
+                      "TRANSPORT -> DISENGAGE", "DISENGAGE -> PARKED"]
+    assert o.events.holds == 0  # the task's phases are no holds

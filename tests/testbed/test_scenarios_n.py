@@ -72,11 +72,7 @@ def test_every_new_scenario_loads_and_its_plant_and_tracker_run():
     for name, (n, bodies) in NEW.items():
         sc, pose = for_trial(load_scenario(f"deploy/scenarios/{name}.toml"), 0)
         assert sc.robots == n, name
-        if sc.placement.mode == "scattered":  # the approach task is not in the controller yet
-            with pytest.raises(ConfigError, match=r"^placement\.mode: the controller starts"):
-                check_scenario(sc)
-        else:
-            check_scenario(sc)  # the built-in controller pushes N robots on the planned faces
+        check_scenario(sc)  # the built-in controller pushes N robots on the planned faces
         tap, _ = run_without_controller(sc, pose, 2.0)
         names = [b.name for b in tap.truth[-1].bodies]
         assert names == bodies + [f"robot_{i}" for i in sc.robot_ids], name
@@ -201,11 +197,14 @@ def test_the_builtin_controller_refuses_what_it_cannot_drive_naming_the_key():
                        ['controller.kind="dynamic"', 'robot.command="torque"'])
     with pytest.raises(ConfigError, match=r"^controller\.kind: the dynamic controller drives"):
         build_node("controller", sc, (0.0, 0.0, 0.0))
-    with pytest.raises(ConfigError, match=r"^placement\.mode: the controller starts .*'scattered'"):
-        build_node("controller", load_scenario("deploy/scenarios/scattered_approach.toml"),
-                   (0.0, 0.0, 0.0))
-    with pytest.raises(ConfigError, match=r"^plant\.kind: the controller drives ground robots"):
-        build_node("controller", load_scenario("deploy/scenarios/marine.toml"), (0.0, 0.0, 0.0))
+    sc = load_scenario("deploy/scenarios/scattered_approach.toml",
+                       ['controller.command="holonomic"', 'robot_agent.mode="onboard"'])
+    with pytest.raises(ConfigError, match=r"^controller\.command: the task state machine drives"):
+        build_node("controller", sc, (0.0, 0.0, 0.0))
+    sc = load_scenario("deploy/scenarios/paper.toml", ["controller.task.enabled=true",
+                                                       "controller.contact.enabled=true"])
+    with pytest.raises(ConfigError, match=r"^controller\.contact\.enabled: the task state machine"):
+        build_node("controller", sc, (0.0, 0.0, 0.0))
 
 
 def test_every_shipped_scenario_still_loads():

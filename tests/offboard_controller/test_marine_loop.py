@@ -1,0 +1,135 @@
+"""The boats' closed loop (offboard_controller.marine): the formation is the boats' start,
+the boat-level law turns the cluster law's velocities into wrenches the thrusters can give,
+and the node sends WrenchCommand to every boat once its filters run."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from control.estimator import ConstantVelocityModel
+from control.vessel_level import Thrusters, VesselModel, velocity_to_wrench
+from offboard_controller.marine import boat_wrench, body_velocity_co, sway_yields
+from offboard_controller.node import ControllerNode
+from testbed import keys
+from testbed.config import ConfigError
+from testbed.messages import ControllerStatus, ForceReading, TrackedPose, WrenchCommand
+from testbed.nodes import check_builtin_controller
+from testbed.placement import boat_offsets, formation_for
+from testbed.scenario import VesselControlConfig, load_scenario
+
+MARINE = "deploy/scenarios/marine.toml"
+THRUSTERS = Thrusters(load_scenario(MARINE).marine.boat.thrusters)
+
+
+@pytest.fixture(scope="module")
+def sc():  # type: ignore[no-untyped-def]
+    return load_scenario(MARINE)
+
+
+def test_the_formation_is_the_boats_start_abreast_on_the_stern(sc) -> None:  # type: ignore[no-untyped-def]
+    fm = formation_for(sc)
+    assert fm.normals_rad == (0.0, 0.0, 0.0) and fm.direction_rad == 0.0
+    offs = boat_offsets(sc.marine, 3)
+    # fenders 1 cm off the stern: CG = stern - fender - half a hull + xg
+    b = sc.marine.boat
+    assert offs[0][0] == pytest.approx(-(1.2 + b.fender.depth_m + b.length_m / 2 + 0.01) + b.xg_m)
+    assert [y for _, y, _ in offs] == pytest.approx([-0.4, 0.0, 0.4])
+    assert fm.c_d is not None and len(fm.c_d) == 9
+    x_c, y_c, theta_c, d = fm.c_d[:4]
+    assert (x_c, y_c, theta_c, d) == pytest.approx((offs[0][0], 0.0, 0.0, 0.4))
+    assert fm.pair == (2, 0)  # robot 3 (port, +y) and robot 1: the outer two
+
+
+def test_the_builtin_controller_takes_boats_but_not_ground_only_settings(sc) -> None:  # type: ignore[no-untyped-def]
+    check_builtin_controller(sc)
+    c = sc.controller
+    for key, ctl in [("controller.kind", replace(c, kind="dynamic")),
+                     ("controller.contact.enabled", replace(c, contact=replace(c.contact, enabled=True))),
+                     ("controller.task.enabled", replace(c, task=replace(c.task, enabled=True)))]:
+        with pytest.raises(ConfigError, match=key):
+            check_builtin_controller(replace(sc, controller=ctl))
+
+
+def test_velocity_at_the_hull_origin_lies_behind_the_cg() -> None:
+    # turning in place: the CG still, CO (xg behind) swings to starboard
+    u, v, r = body_velocity_co((0.0, 0.0, 0.5), 0.3, 0.046)
+    assert (u, r) == pytest.approx((0.0, 0.5)) and v == pytest.approx(-0.023)
+
+
+def test_boat_wrench_is_the_velocity_law_at_co_plus_the_fender() -> None:
+    m = VesselModel(23.8, 1.76, 0.046, x_udot=-2.0, y_vdot=-10.0, n_rdot=-1.0, x_u=-0.7,
+                    y_v=-0.9, n_r=-1.9)
+    ctl = VesselControlConfig(k_surge=0.5, k_sway=0.5, k_yaw=1.0)
+    heading = 0.4
+    c, s = math.cos(heading), math.sin(heading)
+    # asked for 0.2 m/s along its heading, standing still, no yaw: M K e + nothing else
+    x, y, n = boat_wrench((0.2 * c, 0.2 * s, 0.0), (0.0, 0.0, heading), (0.0, 0.0, 0.0), 0.0, m,
+                          ctl)
+    assert (x, y, n) == pytest.approx(velocity_to_wrench((0, 0, 0), (0.2, 0, 0), (0, 0, 0), m, ctl))
+    assert x == pytest.approx(25.8 * 0.5 * 0.2) and abs(y) < 1e-12
+    # the fender's reading is fed forward in surge only, and a negative reading is noise
+    assert boat_wrench((0.2 * c, 0.2 * s, 0.0), (0.0, 0.0, heading), (0.0, 0.0, 0.0), 0.8, m,
+                       ctl)[0] == pytest.approx(x + 0.8)
+    assert boat_wrench((0.2 * c, 0.2 * s, 0.0), (0.0, 0.0, heading), (0.0, 0.0, 0.0), -0.3, m,
+                       ctl)[0] == pytest.approx(x)
+    # a yaw-rate command at the CG asks CO to sway: the reference moves to CO as nu does
+    _, y_turn, n_turn = boat_wrench((0.0, 0.0, 0.2), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0, m, ctl)
+    assert n_turn > 0 and y_turn == pytest.approx(
+        velocity_to_wrench((0, 0, 0), (0, -0.046 * 0.2, 0.2), (0, 0, 0), m, ctl)[1])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-1.0, 2.0), st.floats(-3.0, 3.0), st.floats(-0.2, 0.2))
+def test_sway_yields_until_the_thrusters_reach_and_nothing_else_changes(x: float, y: float,
+                                                                        n: float) -> None:
+    ts = THRUSTERS
+    out = sway_yields((x, y, n), ts)
+    assert (out[0], out[2]) == (x, n)
+    assert abs(out[1]) <= abs(y) and out[1] * y >= 0
+    if ts.saturate((x, 0.0, n))[1] == 1.0:  # surge and yaw within reach: so is the result
+        assert ts.saturate(out)[1] == pytest.approx(1.0)
+        if ts.saturate((x, y, n))[1] == 1.0:
+            assert out[1] == y
+
+
+def _pose(t_ns: int, seq: int, body: str, x: float, y: float, h: float,
+          half_m: float) -> TrackedPose:
+    c, s = math.cos(h), math.sin(h)
+    offs = ((half_m, 0.0), (-half_m, 0.0))
+    tags = tuple((x + c * ox - s * oy, y + s * ox + c * oy) for ox, oy in offs)
+    return TrackedPose(t_ns, seq, body, x, y, h, tags, offs)
+
+
+def test_the_node_sends_each_boat_a_wrench_and_pushes_a_barge_at_rest(sc) -> None:  # type: ignore[no-untyped-def]
+    node = ControllerNode(sc)
+    barge = (2.0, -0.5, 0.0)  # on the first leg, 0.5 m to the right of the path
+    boats = [(barge[0] + x, barge[1] + y, h) for x, y, h in boat_offsets(sc.marine, 3)]
+    run, period = sc.run.run_id, round(1e9 / sc.controller.rate_hz)
+    sent: list[tuple[str, object]] = []
+    for k in range(1, 60):
+        t = k * period
+        node.on_message("", _pose(t - 1, k, "box", *barge, 1.1), t)
+        for i, p in enumerate(boats, start=1):
+            node.on_message("", _pose(t - 1, k, f"robot_{i}", *p, 0.55), t)
+            node.on_message("", ForceReading(t - 1, k, i, 0.0), t)
+        sent += node.on_timer("control", t)
+    # once running, every boat's filter is the constant-velocity one and every command a wrench
+    assert all(isinstance(node.est[f"robot_{i}"].model, ConstantVelocityModel) for i in (1, 2, 3))
+    last = sent[-4:]
+    wrenches = {m.robot_id: m for _, m in last if isinstance(m, WrenchCommand)}
+    assert sorted(wrenches) == [1, 2, 3]
+    assert [k for k, _ in last[:3]] == [keys.cmd(run, i) for i in (1, 2, 3)]
+    status = last[-1][1]
+    assert isinstance(status, ControllerStatus) and not status.holding and len(status.c) == 9
+    # nothing measured on the fenders: the force law drives all three forward into the stern
+    assert all(w.surge_n > 0.2 for w in wrenches.values())
+    # to the right of the path: the law turns the barge left (T_obj > 0), the starboard
+    # boat (robot 1, y < 0) pushes harder than the port one
+    assert status.tau_d[2] > 0 and wrenches[1].surge_n > wrenches[3].surge_n
+    assert np.isfinite([w.yaw_nm for w in wrenches.values()]).all()

@@ -1,0 +1,26 @@
+"""The boats' closed loop in simulation (offboard_controller.marine on the marine plant):
+three boats push the barge along a short line through current, wind and waves."""
+
+from __future__ import annotations
+
+from testbed.launch import run_sim_trial
+from testbed.scenario import for_trial, load_scenario
+
+# a 5 m line, the barge on it: the push along it through the cross current in ~60 simulated s
+SHORT = ['path.segments=[{ kind = "line", length_m = 5.0 }]', "trial.first_offset_m=0.0",
+         "trial.first_heading_rad=0.0", "trial.x_m=0.3", "controller.path.slow_m=0.5",
+         "run.duration_s=80.0"]
+
+
+def test_three_boats_push_the_barge_to_the_end_of_a_line() -> None:
+    sc, pose = for_trial(load_scenario("deploy/scenarios/marine.toml", SHORT), 0)
+    o = run_sim_trial(sc, pose, None, log=False)
+    m = o.metrics
+    # pushed to the end in formation (the cross current's offset is not yet corrected
+    # within the band on so short a line: see the integrator's report of task D)
+    assert (o.ended, m.travelled) == ("end of path", True), m
+    assert m.final_s_m - m.start_s_m > 4.0
+    st = o.last_status
+    assert st is not None and len(st.c) == 9 and not o.deaths
+    assert abs(m.d_offset_m) < 0.05, m  # the outer boats kept their 0.4 m from the middle
+    assert abs(m.mean_ect_m) < 0.5, m
