@@ -186,6 +186,15 @@ def series_from_truth(truths: list[TruthState], sc: Scenario) -> Series:
     return acc.series()
 
 
+def d_setpoint(sc: Scenario) -> float:
+    """The cluster size d's set point [m]: the formation's (testbed.placement.formation_for),
+    ``controller.c_d[3]`` for the paper's two robots."""
+    from testbed.placement import formation_for
+
+    fc_d = formation_for(sc).c_d
+    return sc.controller.c_d[3] if fc_d is None else fc_d[3]
+
+
 def metrics(s: Series, sc: Scenario, reach_band_m: float = 0.05,
             settle_window_s: float = 10.0) -> TrialMetrics:
     nan = math.nan
@@ -199,10 +208,7 @@ def metrics(s: Series, sc: Scenario, reach_band_m: float = 0.05,
     e = s.e_ct_m
     sign0 = np.sign(e[0])
     hit = np.nonzero((np.abs(e) < reach_band_m) | (np.sign(e) != sign0))[0]
-    from testbed.placement import formation_for
-
-    fc_d = formation_for(sc).c_d
-    d_set = sc.controller.c_d[3] if fc_d is None else fc_d[3]
+    d_set = d_setpoint(sc)
     t_reach = mean_e = rms_e = d_off = d_rms = yc_off = nan
     settled = False
     if len(hit):
@@ -249,6 +255,8 @@ class EventSummary:
     each hold's first reason up to its colon (e.g. ``stalled``);
     ``held_at_end``: the reason of a hold still on at the end, else "".
     ``end``: the reason of the trial's end event ("" if the log has none).
+    ``phases``: the task state machine's phases (control.task) as the controller entered
+    them, each with its time [s after the first event]; empty without the task.
     """
 
     end: str = ""
@@ -258,6 +266,7 @@ class EventSummary:
     held_s: float = 0.0
     hold_kinds: tuple[str, ...] = ()
     held_at_end: str = ""
+    phases: tuple[tuple[str, float], ...] = ()
 
 
 _DEATH_WORDS = ("lost", "killed")  # recorder "<n> lost", drivers "<n> killed (scenario event)"
@@ -279,6 +288,11 @@ def summarize_events(events: list[tuple[int, str, RunEvent]]) -> EventSummary:
     ...     (41 * 10**9, "recorder", ev("process", "plant lost"))])
     >>> s.end, s.deaths, s.holds, s.held_s, s.hold_kinds, s.held_at_end[:8]
     ('timeout', ('robot_1',), 2, 15.0, ('peer lost', 'stalled'), 'stalled:')
+    >>> summarize_events([(0, "driver", ev("trial", "start")),
+    ...     (10**8, "controller", ev("task", "START -> APPROACH: mission start")),
+    ...     (4 * 10**10, "controller", ev("task", "robot_1: at its standoff pose")),
+    ...     (5 * 10**10, "controller", ev("task", "APPROACH -> ENGAGE: all robots at ..."))]).phases
+    (('APPROACH', 0.1), ('ENGAGE', 50.0))
     """
     end, end_ns = "", None
     deaths: list[str] = []
@@ -290,6 +304,8 @@ def summarize_events(events: list[tuple[int, str, RunEvent]]) -> EventSummary:
     hold_since: int | None = None
     hold_reason = ""
     last_ns = 0
+    phases: list[tuple[str, float]] = []
+    t0_ns = events[0][0] if events else 0
     for t_ns, source, ev in events:
         if end_ns is not None:
             break  # what follows the end (processes stopping) is not part of the trial
@@ -308,6 +324,8 @@ def summarize_events(events: list[tuple[int, str, RunEvent]]) -> EventSummary:
                 down.discard(name)
                 if name not in back:
                     back.append(name)
+        elif source == "controller" and ev.kind == "task" and "->" in ev.detail:
+            phases.append((ev.detail.split("->", 1)[1].split(":")[0].strip(), (t_ns - t0_ns) / 1e9))
         elif source == "controller" and ev.kind == "resume":
             if hold_since is not None and ran:
                 held_ns += t_ns - hold_since
@@ -322,7 +340,8 @@ def summarize_events(events: list[tuple[int, str, RunEvent]]) -> EventSummary:
     if hold_since is not None and ran:
         held_ns += (end_ns if end_ns is not None else last_ns) - hold_since
     return EventSummary(end, tuple(deaths), tuple(b for b in back if b not in down), holds,
-                        held_ns / 1e9, tuple(kinds), hold_reason if hold_since is not None else "")
+                        held_ns / 1e9, tuple(kinds), hold_reason if hold_since is not None else "",
+                        tuple(phases))
 
 
 @dataclass(frozen=True, slots=True)
@@ -392,6 +411,8 @@ def metrics_table(rows: list[tuple[str, TrialReport | TrialMetrics]]) -> list[li
                 holds += ": " + ", ".join(dict.fromkeys(ev.hold_kinds))
             deaths = ", ".join(d + (" (back)" if d in ev.back else "") for d in ev.deaths) or dash
             end = ev.end or dash
+            if ev.phases:  # the task's last phase: PARKED when the mission was done
+                end += f" ({ev.phases[-1][0]})"
             if ev.held_at_end:
                 end += f"; held: {ev.held_at_end.split(':')[0]}"
         table.append([name, _num(m.mean_ect_m), _num(m.rms_ect_m, False), _num(m.d_offset_m),

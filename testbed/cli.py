@@ -34,6 +34,10 @@ def _print_metrics(title: str, rows: list[tuple[str, Any]]) -> None:
     console = Console()
     natural = Measurement.get(console, console.options.update(width=1000), table).maximum
     Console(width=max(console.width, natural)).print(table)
+    for name, r in rows:  # the task's phases, when it ran: when each began
+        phases = getattr(getattr(r, "events", None), "phases", ())
+        if phases:
+            console.print(escape(f"{name} phases: " + ", ".join(f"{p} {t:.1f} s" for p, t in phases)))
 
 
 def _report(res: Any, sc: Any) -> Any:

@@ -25,10 +25,17 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.lines import Line2D
 
-from testbed.analysis import Series, series_from_truth
+from testbed.analysis import Series, d_setpoint, series_from_truth
 from testbed.labels import label
 from testbed.mcaplog import read_messages, read_metadata
-from testbed.messages import ControllerStatus, LinkDecision, LinkStats, TruthState, VelocityCommand
+from testbed.messages import (
+    ControllerStatus,
+    LinkDecision,
+    LinkStats,
+    RunEvent,
+    TruthState,
+    VelocityCommand,
+)
 from testbed.scenario import Scenario, build_path
 
 
@@ -43,6 +50,7 @@ class LogData:
     status: list[ControllerStatus] = field(default_factory=list)
     delays: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
     fate: dict[str, dict[str, int]] = field(default_factory=lambda: defaultdict(lambda: defaultdict(int)))
+    phases: list[tuple[str, float]] = field(default_factory=list)  # task phase, start [s]
     run_id: str = ""  # e.g. paper-t1: the keys' tb/<run>/ prefix
     trial: int | None = None  # from 1, as `testbed run` counts (run id suffix -t<k> is k + 1)
     seed: str = ""
@@ -93,6 +101,10 @@ def load_log(name: str, data: bytes, sc: Scenario) -> LogData:
             out.cmd_v[msg.robot_id].append(msg.v_mps)
         elif isinstance(msg, ControllerStatus):
             out.status.append(msg)
+        elif (isinstance(msg, RunEvent) and msg.kind == "task" and "->" in msg.detail
+              and rec.publisher == "controller"):
+            phase = msg.detail.split("->", 1)[1].split(":")[0].strip()
+            out.phases.append((phase, msg.stamp_ns))  # made relative to the truth's t0 below
         elif isinstance(msg, LinkDecision):
             out.fate[msg.link][msg.action] += 1
             if msg.action in ("delivered", "duplicated", "corrupted"):
@@ -104,6 +116,8 @@ def load_log(name: str, data: bytes, sc: Scenario) -> LogData:
             out.fate[link].update(delivered=s.delivered, dropped_loss=s.dropped_loss,
                                   dropped_outage=s.dropped_outage, dropped_queue=s.dropped_queue)
     out.series = series_from_truth(truths, sc)
+    t_truth = truths[0].stamp_ns if truths else 0  # the series' time origin
+    out.phases = [(p, (ns - t_truth) * 1e-9) for p, ns in out.phases]
     m = re.fullmatch(r".*-t(\d+)", out.run_id)
     out.trial = int(m.group(1)) + 1 if m else None
     return out
@@ -148,15 +162,37 @@ def fig_time(logs: list[LogData], sc: Scenario) -> Any:
         axes[0].plot(lg.series.t_s, lg.series.e_ct_m, label=lg.short)
         axes[1].plot(lg.series.t_s, lg.series.d_m, label=lg.short)
         axes[2].plot(lg.series.t_s, lg.series.y_c_m, label=lg.short)
-    axes[1].axhline(sc.controller.c_d[3], color="k", ls="--", lw=0.8)
+    axes[1].axhline(d_setpoint(sc), color="k", ls="--", lw=0.8)
     for ax, key in zip(axes, ["e_ct_m", "d_m", "y_c_m"]):
         ax.set_ylabel(label(key))
         ax.grid(alpha=0.3)
+    _shade_phases(axes, logs)
     axes[0].legend(fontsize=8)
     axes[2].set_xlabel(label("t_s"))
     axes[0].set_title(f"Cross-track error, cluster size, cluster offset (Fig. 6)\n{_names(logs)}",
                       fontsize=10)
     return fig
+
+
+def _shade_phases(axes: Any, logs: list[LogData]) -> None:
+    """The task's phases (the first log that has them) as bands behind the curves, named
+    at the top: approach and engage before the push, disengage and park after it."""
+    lg = next((g for g in logs if g.phases), None)
+    if lg is None:
+        return
+    end = float(lg.series.t_s[-1]) if len(lg.series.t_s) else lg.phases[-1][1]
+    shades = {"TRANSPORT": None, "APPROACH": "#dde8f5", "ENGAGE": "#f5ecd6",
+              "REENGAGE": "#f5d6d6", "DISENGAGE": "#e2f0dc", "PARKED": "#eeeeee",
+              "FAILED": "#f0c0c0"}
+    for k, (phase, t0) in enumerate(lg.phases):
+        t1 = lg.phases[k + 1][1] if k + 1 < len(lg.phases) else end
+        color = shades.get(phase, "#eeeeee")
+        for ax in axes:
+            if color:
+                ax.axvspan(t0, t1, color=color, lw=0, zorder=0)
+        if t1 - t0 > 0.04 * max(end, 1e-9):  # a name only where it fits
+            axes[0].text((t0 + t1) / 2, 1.0, phase.lower(), transform=axes[0].get_xaxis_transform(),
+                         ha="center", va="bottom", fontsize=7)
 
 
 def fig_commands(lg: LogData) -> Any:

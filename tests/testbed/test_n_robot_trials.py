@@ -57,3 +57,13 @@ def test_scattered_robots_approach_engage_push_and_park(tmp_path) -> None:
     assert phases == ["START -> APPROACH", "APPROACH -> ENGAGE", "ENGAGE -> TRANSPORT",
                       "TRANSPORT -> DISENGAGE", "DISENGAGE -> PARKED"]
     assert o.events.holds == 0  # the task's phases are no holds
+    # the report and the figures show them
+    names = ["APPROACH", "ENGAGE", "TRANSPORT", "DISENGAGE", "PARKED"]
+    assert [p for p, _ in o.events.phases] == names
+    assert [t for _, t in o.events.phases] == sorted(t for _, t in o.events.phases)
+    from testbed.plots import fig_time, load_log
+
+    lg = load_log("t", (tmp_path / "t.mcap").read_bytes(), sc)
+    assert [p for p, _ in lg.phases] == names
+    fig = fig_time([lg], sc)
+    assert len(fig.axes[0].patches) == 4  # every phase but the push itself is shaded
