@@ -46,6 +46,7 @@ SCENARIO: dict[str, Label] = {
     "links.profiles.<profile>.rate_bps": Label("{profile} bandwidth cap", "bit/s"),
     "links.profiles.<profile>.queue_limit": Label("{profile} queue limit", "messages"),
     "tracker.sigma_m": Label("UWB position noise sigma", "m"),
+    "marine.env.current_mps.mean": Label("mean current speed", "m/s"),
     "tracker.rate_hz": Label("UWB tracker rate", "Hz"),
     "tracker.dropout": Label("UWB dropout probability", ""),
     "tracker.outlier_prob": Label("UWB outlier probability", ""),
