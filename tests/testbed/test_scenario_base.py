@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import pytest
 
 from testbed.config import ConfigError
@@ -29,7 +31,13 @@ def test_a_base_merges_tables_key_by_key_and_replaces_arrays(tmp_path):
 def test_a_shipped_scenario_on_the_paper_base_has_the_papers_controller():
     paper = load_scenario("deploy/scenarios/paper.toml")
     three = load_scenario("deploy/scenarios/three_long_box.toml")
-    assert three.controller.hybrid == paper.controller.hybrid
+    # its own tuned gains (deploy/tune/three_long_box.toml); every other key of the table
+    # is the base's: the tables merge, they are not replaced
+    ph, th = paper.controller.hybrid, three.controller.hybrid
+    assert (th.kp_force, th.kp_pos) != (ph.kp_force, ph.kp_pos)
+    assert replace(th, kp_force=ph.kp_force, kp_pos=ph.kp_pos) == ph
+    assert replace(three.controller.robot, k_heading=paper.controller.robot.k_heading) \
+        == paper.controller.robot
     assert three.robot == paper.robot and three.links == paper.links
     assert (three.robots, three.box.width_m) == (3, 2.4)
 
