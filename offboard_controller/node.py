@@ -60,7 +60,7 @@ from testbed.messages import (
     WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
-from testbed.placement import formation_for, replanned_formation
+from testbed.placement import formation_for, formation_of, replanned_contacts
 from testbed.scenario import Scenario, build_path
 from testbed.shapes import BODY_NAMES, object_masses, object_pose
 
@@ -351,21 +351,23 @@ class ControllerNode(Node):
         reason = "contact lost: " + ", ".join(lost)
         return self._hold(now_ns, reason, ages, (cmds, rdot))
 
-    def _replan_if_lost(self, now_ns: int) -> list[Out]:
+    def _replan(self, now_ns: int) -> list[Out]:
         """Robots lost for ``replan_after_s`` leave the formation for good and the others
-        re-plan (:func:`testbed.placement.replanned_formation`): N >= 3 on optimised
-        contacts, gains given as six (spread again). Until then, and where it cannot, the
-        loss holds the push. A ``formation`` run event says what was planned."""
+        re-plan (:func:`testbed.placement.replanned_contacts`): N >= 3 on optimised
+        contacts, gains given as six (spread again), no task state machine (its re-plan
+        would send the survivors to contacts a lost robot may block: control.setpoints
+        knows no blocked stretch of a face yet). Until then, and where it cannot, the loss
+        holds the push. A ``formation`` run event says what was planned."""
         after_ns = self.cfg.replan_after_s * 1e9
         gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
                 and now_ns - self.lost_at.get(f"robot_{i}", now_ns) >= after_ns]
-        if (not gone or len(self.active) - len(gone) < 2 or self.sc.placement.mode != "optimised"
+        survivors = [i for i in self.active if i not in gone]
+        if (not gone or len(survivors) < 2 or self.sc.placement.mode != "optimised"
                 or len(self.hybrid6.selection) != 6 or self.task is not None):
             return []
-        survivors = [i for i in self.active if i not in gone]
         k = keys.events(self.run, self.name)
         try:
-            fm = replanned_formation(self.sc, survivors)
+            fm = formation_of(self.sc, replanned_contacts(self.sc, survivors))
         except (InfeasiblePushError, ConfigError) as exc:
             self.dropped.update(f"robot_{i}" for i in gone)  # no plan: stop for good instead
             self.stall_reason, self.stall_retry_ns = f"no formation without them: {exc}", None
@@ -383,7 +385,7 @@ class ControllerNode(Node):
     def on_timer(self, name: str, now_ns: int) -> list[Out]:
         if self.t0_ns is None:
             self.t0_ns = now_ns
-        replanned = self._replan_if_lost(now_ns)
+        replanned = self._replan(now_ns)
         return replanned + self._tick(now_ns)
 
     def _tick(self, now_ns: int) -> list[Out]:

@@ -183,19 +183,23 @@ def boat_offsets(cfg: MarineConfig, n: int) -> list[Pose]:
     return [(x_co + b.xg_m, (i - (n - 1) / 2) * cfg.boat_spacing_m, 0.0) for i in range(n)]
 
 
-def replanned_formation(sc: Scenario, survivors: Sequence[int]) -> Formation:
-    """The formation :func:`control.setpoints.replan` gives the robots ``survivors`` (ids,
-    in order) when the others are lost: the same problem as the start's, fewer robots.
-    A torque demand beyond their reach takes the best plan; no plan at all raises
-    :class:`control.setpoints.InfeasiblePushError`."""
+def replanned_contacts(sc: Scenario, robots: Sequence[int]) -> list[tuple[Pose, float]]:
+    """:func:`contact_poses` of the plan :func:`control.setpoints.replan` gives the robots
+    ``robots`` (ids, in order): the start's problem for a robot set that lost (or got
+    back) members. A torque demand beyond their reach takes the best plan; no plan at all
+    raises :class:`control.setpoints.InfeasiblePushError`."""
     pp = push_problem(sc)
     try:
-        plan = replan(pp.obj, pp.demand, pp.traction_n, [i - 1 for i in survivors], pp.params)
+        plan = replan(pp.obj, pp.demand, pp.traction_n, [i - 1 for i in robots], pp.params)
     except InfeasiblePushError as exc:
         if exc.best_plan is None:
             raise
         plan = exc.best_plan
-    planned = contact_poses(sc, plan, survivors)
+    return contact_poses(sc, plan, robots)
+
+
+def formation_of(sc: Scenario, planned: Sequence[tuple[Pose, float]]) -> Formation:
+    """The formation of planned contacts (:func:`contact_poses`, :func:`replanned_contacts`)."""
     return _formation(sc, [pose for pose, _ in planned],
                       [wrap_angle(n - sc.placement.direction_rad) for _, n in planned])
 
