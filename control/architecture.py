@@ -27,7 +27,14 @@ from control.hybrid import (
     rigid_cluster_velocity,
     robot_velocities_world,
 )
-from control.path import Path, PathOutput, PathParams, path_control, path_heading_rate
+from control.path import (
+    Path,
+    PathOutput,
+    PathParams,
+    ct_integral_step,
+    path_control,
+    path_heading_rate,
+)
 from control.robot_level import RobotLevelParams, robot_level
 
 
@@ -48,6 +55,11 @@ class ArchitectureParams:
     # the face, for the "curvature" law's torque about the box's centre (14a); 0 = at the
     # robot's centre line
     plate_reach_m: float = field(default=0.0, metadata={"ge": 0.0})
+    # (2d) on the "curvature" law: each pusher's heading set point turned to its rigid
+    # direction of travel behind a turning box (wheels cannot slip sideways). False: square
+    # to its face (boats: a hull yawed on its fender pushes the object sideways through the
+    # fender's friction, a torque no load cell measures)
+    rigid_headings: bool = True
 
     def __post_init__(self) -> None:
         if not self.c_d[3] > 0:  # the cluster size; the robots start at +-d
@@ -59,10 +71,12 @@ class ArchitectureParams:
 class ArchitectureState(HybridState):
     """Caller-owned state between ticks: the hybrid law's (its integral) and the path
     progress [m] that windows the next tick's projection (:meth:`control.path.Path.project_near`;
-    None: not yet projected, the global closest point). A bare :class:`HybridState`
-    counts as one with no progress."""
+    None: not yet projected, the global closest point), and the path law's cross-track
+    integral [m s] (:func:`control.path.ct_integral_step`; 0 unless ``ki_ct`` > 0). A bare
+    :class:`HybridState` counts as one with no progress and no integral."""
 
     progress_m: float | None = None
+    ct_integral_m_s: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -180,15 +194,19 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
     """
     fm = formation if formation is not None else Formation()
     s_prev = state.progress_m if isinstance(state, ArchitectureState) else None
+    ct_int = state.ct_integral_m_s if isinstance(state, ArchitectureState) else 0.0
     box_p = push_frame(box_world, fm.direction_rad)
-    pout = path_control(path, box_p[0], box_p[1], box_p[2], p.path, s_prev)
+    pout = path_control(path, box_p[0], box_p[1], box_p[2], p.path, s_prev, box_vel_world,
+                        ct_int)
+    if p.path.ki_ct > 0.0 and not pout.done:
+        ct_int = ct_integral_step(ct_int, pout.e_ct_m, dt_s, p.path)
     r_obj = robots_in_object_frame(robots_world, box_p)
     c = cluster.forward(r_obj)
     c_d = np.array(p.c_d if fm.c_d is None else fm.c_d, dtype=float)
     if len(state.integral) != cluster.dof:  # a first tick's bare state, or a new formation
-        state = ArchitectureState(np.zeros(cluster.dof), s_prev)
+        state = ArchitectureState(np.zeros(cluster.dof), s_prev, ct_int)
     curved = p.path.law == "curvature"
-    if curved and pout.curvature_1pm != 0.0:  # (2d): each phi_i set point, the last n entries
+    if curved and p.rigid_headings and pout.curvature_1pm != 0.0:  # (2d): each phi_i set point
         n0 = cluster.dof - cluster.n_robots
         for i in range(cluster.n_robots):
             c_d[n0 + i] += rigid_heading(pout.curvature_1pm, float(r_obj[3 * i]),
@@ -224,5 +242,5 @@ def architecture_tick(cluster: Cluster, path: Path, p: ArchitectureParams, state
                         rdot[3 * i + 2]) for i in range(cluster.n_robots)]
     if pout.done:
         cmds = [(0.0, 0.0)] * cluster.n_robots
-    return (ArchitectureState(hstate.integral, pout.progress_m),
+    return (ArchitectureState(hstate.integral, pout.progress_m, ct_int),
             TickOutput(pout, c, c_d, tau_d, tau_m, hout, rdot, cmds))

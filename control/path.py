@@ -360,6 +360,12 @@ class PathParams:
     mean lever arm ``lever_arm_m`` [m], and (3b) the force ramp over the last
     ``slow_m`` [m] down to ``end_force_frac`` of F_obj. The extra fields are
     unused by ``"paper"``.
+
+    Two terms for a floating object, off by default (0: the ground's numbers are
+    unchanged), either law: (1a) yaw-rate damping ``k_omega`` [N m s/rad] about the
+    path's own heading rate, and (2e) integral cross-track action ``ki_ct``
+    [rad/(m s)], its share of theta_D bounded by ``ct_int_max_rad`` [rad] and
+    integrated only within ``ct_int_band_m`` [m] of the path.
     """
 
     # ranges (metadata, read by the scenario loader): a negative gain steers away from the path
@@ -375,6 +381,10 @@ class PathParams:
     slow_m: float = field(default=1.0, metadata={"ge": 0.0})
     end_force_frac: float = field(default=0.6, metadata={"ge": 0.0, "le": 1.0})
     preview_m: float = field(default=1.0, metadata={"ge": 0.0})
+    k_omega: float = field(default=0.0, metadata={"ge": 0.0})
+    ki_ct: float = field(default=0.0, metadata={"ge": 0.0})
+    ct_int_max_rad: float = field(default=0.3, metadata={"ge": 0.0, "le": math.pi / 2})
+    ct_int_band_m: float = field(default=0.5, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True, slots=True)
@@ -408,6 +418,62 @@ def heading_torque(theta_d_rad: float, theta_o_rad: float, k_h: float) -> float:
     -0.083185
     """
     return k_h * wrap_angle(theta_d_rad - theta_o_rad)
+
+
+def desired_heading_pi(theta_p_rad: float, e_ct_m: float, integral_m_s: float, k_ct: float,
+                       ki_ct: float) -> float:
+    """Eq. (2e): theta_D = theta_P - sat(k_CT e_CT + k_I int e_CT dt), sat to +-pi/2: eq. (2)
+    with integral action. A floating object drifts with the water, so a cross current
+    u_c asks for a crab angle atan(u_c / U) at push speed U; eq. (2) holds it only as a
+    steady offset atan(u_c / U) / k_CT (0.4 m at 3 cm/s, 0.15 m/s, k_CT 0.5), the integral
+    holds it at e_CT = 0 (the integral line-of-sight idea of Borhaug, Pavlov & Pettersen,
+    "Integral LOS control for path following of underactuated marine surface vessels in
+    the presence of constant ocean currents", CDC 2008). The caller owns the integral
+    (:func:`ct_integral_step`).
+
+    >>> round(desired_heading_pi(0.0, 0.0, -10.0, 0.5, 0.02), 6)   # on the path, crabbing 0.2 rad
+    0.2
+    >>> round(desired_heading_pi(0.0, 0.5, 0.0, 1.0, 0.02), 6) == round(desired_heading(0.0, 0.5, 1.0), 6)
+    True
+    """
+    u = k_ct * e_ct_m + ki_ct * integral_m_s
+    return wrap_angle(theta_p_rad - max(min(u, math.pi / 2), -math.pi / 2))
+
+
+def ct_integral_step(integral_m_s: float, e_ct_m: float, dt_s: float, p: PathParams) -> float:
+    """The integral of eq. (2e) one tick on: I + e_CT dt, integrated only while
+    |e_CT| <= ``ct_int_band_m`` (an approach from far off would wind it up) and clamped
+    so |k_I I| <= ``ct_int_max_rad`` (anti-windup: the crab angle a current can ask).
+
+    >>> p = PathParams(ki_ct=0.02, ct_int_max_rad=0.3, ct_int_band_m=0.5)
+    >>> ct_integral_step(1.0, 0.2, 0.1, p), ct_integral_step(1.0, 0.8, 0.1, p)   # outside the band: held
+    (1.02, 1.0)
+    >>> ct_integral_step(14.99, 0.4, 0.1, p)   # clamped at 0.3 rad / 0.02
+    15.0
+    """
+    if p.ki_ct <= 0.0:
+        return 0.0
+    if abs(e_ct_m) <= p.ct_int_band_m:
+        integral_m_s += e_ct_m * dt_s
+    lim = p.ct_int_max_rad / p.ki_ct
+    return max(min(integral_m_s, lim), -lim)
+
+
+def yaw_damping_torque(omega_o_radps: float, kappa_1pm: float, v_s_mps: float,
+                       k_omega: float) -> float:
+    """Eq. (1a): T_omega = -k_omega (omega_O - kappa v_s) [N m], damping of the object's yaw
+    rate omega_O about the rate kappa v_s the path asks at its speed along the path v_s
+    (so it does not resist the turn itself). A box on a floor has its friction for
+    damping; a barge (~150 kg m^2 with added inertia, ~2 N m s/rad of linear yaw drag)
+    under eq. (1)'s spring k_H alone rings at sqrt(k_H / I) with a damping ratio of a few
+    per cent: k_omega = 2 zeta sqrt(k_H I) gives it zeta.
+
+    >>> yaw_damping_torque(0.05, 0.0, 0.15, 30.0)
+    -1.5
+    >>> abs(yaw_damping_torque(0.01875, 0.125, 0.15, 30.0))   # turning with an R = 8 m arc
+    0.0
+    """
+    return -k_omega * (omega_o_radps - kappa_1pm * v_s_mps)
 
 
 def lookahead_heading(path: Path, s_m: float, lookahead_m: float) -> float:
@@ -518,11 +584,15 @@ def actuation_vector(f_obj_n: float, t_obj_nm: float) -> Array:
 
 
 def path_control(path: Path, box_x_m: float, box_y_m: float, box_heading_rad: float,
-                 p: PathParams, s_prev_m: float | None = None) -> PathOutput:
+                 p: PathParams, s_prev_m: float | None = None,
+                 box_vel_world: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                 ct_integral_m_s: float = 0.0) -> PathOutput:
     """One tick of the object controller.
 
     ``s_prev_m``: the last tick's progress (``PathOutput.progress_m``), which windows
     the projection (:meth:`Path.project_near`); None: the global closest point.
+    ``box_vel_world`` (vx, vy, omega) and ``ct_integral_m_s`` are used only by (1a) and
+    (2e) (``k_omega``, ``ki_ct`` > 0).
 
     End of path: once progress reaches ``length - end_tolerance`` the output
     is ``done`` and tau = 0 (stop pushing; the caller holds the robots).
@@ -544,11 +614,18 @@ def path_control(path: Path, box_x_m: float, box_y_m: float, box_heading_rad: fl
     curved = p.law == "curvature"
     kappa = preview_curvature(path, proj.s_m, p.preview_m) if curved else path.curvature_at(proj.s_m)
     theta_ref = lookahead_heading(path, proj.s_m, p.lookahead_m) if curved else proj.heading_rad
-    theta_d = desired_heading(theta_ref, proj.e_ct_m, p.k_ct)
+    if p.ki_ct > 0.0:
+        theta_d = desired_heading_pi(theta_ref, proj.e_ct_m, ct_integral_m_s, p.k_ct, p.ki_ct)
+    else:
+        theta_d = desired_heading(theta_ref, proj.e_ct_m, p.k_ct)
     if done:
         tau = np.zeros(3)
     else:
         t_obj = heading_torque(theta_d, box_heading_rad, p.k_h)
+        if p.k_omega > 0.0:
+            v_s = (box_vel_world[0] * math.cos(proj.heading_rad)
+                   + box_vel_world[1] * math.sin(proj.heading_rad))
+            t_obj += yaw_damping_torque(box_vel_world[2], kappa, v_s, p.k_omega)
         f_obj = p.f_obj_n
         if curved:
             t_obj += turning_torque(kappa, p.friction_n, p.lever_arm_m)

@@ -19,6 +19,9 @@ instead of sending the kinematic tick's unicycle commands:
 
    on ``[marine.boat]``'s model, K = ``controller.vessel``'s bandwidths, F_i the boat's
    own fender reading (the contact force it pushes against, measured: ``fender_ff``).
+   To its surge is added the boat's share of the desired push and torque
+   (:func:`fender_shares`, min-norm over the boats' lateral offsets): the fender gets the
+   force the hybrid law asks of it, the velocity law only corrects the motion.
    The boat agent scales tau_i into its thrusters' reach; the plant allocates it.
 
 This is Mas & Kitts' partitioned structure at the boat level: a kinematic cluster-space
@@ -42,8 +45,9 @@ from dataclasses import replace
 
 import numpy as np
 
-from control.architecture import ArchitectureState, architecture_tick
+from control.architecture import ArchitectureState, architecture_tick, robots_in_object_frame
 from control.cluster import SingularConfigurationError
+from control.formation import push_frame
 from control.vessel_level import (
     Thrusters,
     VesselModel,
@@ -130,6 +134,26 @@ def sway_yields(tau: Vec3, thrusters: Thrusters) -> Vec3:
     return tau[0], max(0.0, alpha) * tau[1], tau[2]
 
 
+def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float]) -> list[float]:
+    """Each boat's share F_i [N] of the object's push F_x and torque T_z about its centre,
+    boats at lateral offsets y_i of the object's frame pushing along its +x:
+    min |F| subject to sum F_i = F_x and -sum F_i y_i = T_z (eq. 14a), i.e.
+    F = A^T (A A^T)^-1 (F_x, T_z) with A = [1 ...; -y_i ...], then negative shares cut
+    to 0 (a fender only pushes). This is the object's force demand mapped onto the
+    pushers (the Jacobian transpose of Mas & Kitts' dynamic formulation, restricted to
+    the pushes): fed forward to each boat's surge, it gives the fender the force the
+    hybrid law asks of it, and the velocity law only corrects the motion.
+
+    >>> [round(f, 4) for f in fender_shares(1.5, 0.32, [-0.4, 0.0, 0.4])]
+    [0.9, 0.5, 0.1]
+    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [-0.4, 0.0, 0.4])]   # port cut to 0
+    [3.0, 0.5, 0.0]
+    """
+    a = np.vstack([np.ones(len(ys_m)), -np.asarray(ys_m, dtype=float)])
+    f = a.T @ np.linalg.solve(a @ a.T, np.array([f_x_n, t_z_nm]))
+    return [max(0.0, float(x)) for x in f]
+
+
 class MarineController:
     """What the marine tick keeps between ticks: the boats' model."""
 
@@ -170,10 +194,15 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
         node.stalls = 0
     result = node._transition(now_ns, None)
     rdot = out.r_dot_world
+    r_obj = robots_in_object_frame(robots, push_frame(box, node.formation.direction_rad))
+    shares = ([0.0] * len(node.active) if out.path.done else
+              fender_shares(float(out.tau_d[0]), float(out.tau_d[2]),
+                            [float(r_obj[3 * k + 1]) for k in range(len(node.active))]))
     for idx, i in enumerate(node.active):
         tau = boat_wrench((float(rdot[3 * idx]), float(rdot[3 * idx + 1]),
                            float(rdot[3 * idx + 2])), robots[idx], v_boats[idx],
                           float(forces_n[idx]), mc.model, cfg.vessel)
+        tau = (tau[0] + shares[idx], tau[1], tau[2])
         tau = sway_yields(tau, mc.thrusters)
         k = keys.cmd(node.run, i)
         result.append((k, WrenchCommand(now_ns, node.next_seq(k), i, *tau)))

@@ -133,3 +133,81 @@ def test_the_node_sends_each_boat_a_wrench_and_pushes_a_barge_at_rest(sc) -> Non
     # boat (robot 1, y < 0) pushes harder than the port one
     assert status.tau_d[2] > 0 and wrenches[1].surge_n > wrenches[3].surge_n
     assert np.isfinite([w.yaw_nm for w in wrenches.values()]).all()
+
+
+# --- the floating object's terms (control.path (1a), (2e); offboard_controller.marine) ---
+
+def test_the_floating_terms_are_off_by_default_and_change_nothing() -> None:
+    from control.path import Path, PathParams, path_control
+    arc = Path.chain(0, 0, 0, [("line", 2.0, 0.0), ("arc", 4.0, math.pi / 2)])
+    for x, y, h in [(1.0, 0.3, 0.1), (2.5, -0.2, 0.4), (3.0, 0.5, -0.2)]:
+        base = path_control(arc, x, y, h, PathParams(), 1.0)
+        same = path_control(arc, x, y, h, PathParams(), 1.0, (0.1, -0.05, 0.3), 7.0)
+        assert base.tau.tolist() == same.tau.tolist() and base.theta_d_rad == same.theta_d_rad
+
+
+def test_yaw_damping_resists_only_the_turn_the_path_does_not_ask() -> None:
+    from control.path import Path, PathParams, path_control
+    arc = Path.chain(0, 0, 0, [("arc", 8.0, math.pi / 2)])
+    x, y = arc.point_at(2.0)
+    h = arc.heading_at(2.0)
+    p0 = PathParams(k_h=3.0, f_obj_n=1.44, preview_m=0.0, friction_n=0.0, t_max_nm=10.0)
+    p = replace(p0, k_omega=30.0)
+    v = (0.15 * math.cos(h), 0.15 * math.sin(h))
+    t0 = float(path_control(arc, x, y, h, p0, 2.0).tau[2])
+    # turning with the arc (omega = kappa v): no damping torque
+    ride = path_control(arc, x, y, h, p, 2.0, (*v, 0.15 / 8.0))
+    assert float(ride.tau[2]) == pytest.approx(t0, abs=1e-12)
+    # spinning 0.05 rad/s faster than the arc: -30 * 0.05 N m
+    spin = path_control(arc, x, y, h, p, 2.0, (*v, 0.15 / 8.0 + 0.05))
+    assert float(spin.tau[2]) == pytest.approx(t0 - 1.5)
+
+
+def test_integral_cross_track_removes_a_current_s_offset() -> None:
+    """e_CT under a cross current u_c, the object's heading at theta_D: eq. (2) alone holds
+    the offset atan(u_c / U) / k_CT; with (2e) e_CT goes to 0 and the integral holds the
+    crab angle."""
+    from control.path import PathParams, ct_integral_step, desired_heading_pi
+    u, u_c, dt = 0.15, 0.03, 0.1
+
+    def settle(p: PathParams) -> tuple[float, float]:
+        e, i = 0.0, 0.0
+        for _ in range(int(600 / dt)):
+            theta = desired_heading_pi(0.0, e, i, p.k_ct, p.ki_ct)
+            e += (u * math.sin(theta) + u_c) * dt  # the current pushes the object left (+e)
+            i = ct_integral_step(i, e, dt, p)
+        return e, i
+
+    e_p, _ = settle(PathParams(k_ct=0.5))
+    assert e_p == pytest.approx(math.asin(u_c / u) / 0.5, rel=0.02)  # ~0.4 m
+    e_i, i = settle(PathParams(k_ct=0.5, ki_ct=0.01, ct_int_max_rad=0.3))
+    assert abs(e_i) < 0.01 and 0.01 * i == pytest.approx(math.asin(u_c / u), rel=0.02)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(0.0, 3.0), st.floats(-2.0, 2.0), st.floats(-0.1, 0.1))
+def test_fender_shares_give_the_push_and_torque_or_cut_what_would_pull(f_x: float, t_z: float,
+                                                                      y0: float) -> None:
+    from offboard_controller.marine import fender_shares
+    ys = [y0 - 0.4, y0, y0 + 0.4]
+    f = fender_shares(f_x, t_z, ys)
+    assert min(f) >= 0.0
+    if min(fender_shares(f_x, t_z, ys)) > 0.0:
+        assert sum(f) == pytest.approx(f_x, abs=1e-9)
+        assert -sum(fi * yi for fi, yi in zip(f, ys)) == pytest.approx(t_z, abs=1e-9)
+
+
+def test_square_headings_keep_the_boats_square_to_the_barge_on_an_arc(sc) -> None:  # type: ignore[no-untyped-def]
+    from control.architecture import HybridState, architecture_tick
+    from control.path import Path
+    fm = formation_for(sc)
+    arc = Path.chain(0, 0, 0, [("arc", 8.0, math.pi / 2)])
+    boats = [(x, y, 0.0) for x, y, _ in boat_offsets(sc.marine, 3)]
+    args = (fm.cluster(), arc)
+    tail = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), boats, np.ones(3), 0.1, fm)
+    cfg = ControllerNode(sc).cfg  # the gains spread over the three boats
+    assert cfg.rigid_headings is False
+    _, square = architecture_tick(*args, cfg, HybridState(), *tail)
+    _, rigid = architecture_tick(*args, replace(cfg, rigid_headings=True), HybridState(), *tail)
+    assert square.c_d[-3:].tolist() == pytest.approx([0.0, 0.0, 0.0])
+    assert all(p < -0.1 for p in rigid.c_d[-3:])  # (2d): behind a left turn, turned out right
