@@ -157,13 +157,11 @@ def dynamic_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose
     except SingularConfigurationError as exc:
         return node._hold(now_ns, f"singular: {exc}", ages)
     node.path_done = pout.done
-    w = node.stall.update((now_ns - (node.t0_ns or now_ns)) * 1e-9, pout.progress_m, pout.e_ct_m,
-                          float(f_m[0]), float(tau_d[0]))
-    if w is not None and w.stalled:
+    stalled = node._supervise_stall(now_ns, pout.progress_m, pout.e_ct_m, float(f_m[0]),
+                                    float(tau_d[0]), ages)
+    if stalled is not None:
         dyn.state = DynamicState.zeros(cluster.dof)
-        return node._hold(now_ns, node._stalled(now_ns, w.force_n, w.span_s), ages)
-    if w is not None and w.gain_m >= node.stall_params.progress_m:
-        node.stalls = 0
+        return stalled
     result = node._transition(now_ns, None)
     n = cluster.n_robots
     if pout.done:  # stop: zero velocity commands put the bases on their speed loops

@@ -301,6 +301,18 @@ class ControllerNode(Node):
         self.stall_reason = reason
         return reason
 
+    def _supervise_stall(self, now_ns: int, progress_m: float, e_ct_m: float, force_n: float,
+                         demand_n: float, ages: list[float]) -> list[Out] | None:
+        """Feed the stall detector (every push law calls this once per tick): the hold when
+        the push has stalled, else None (and real progress re-arms every retry)."""
+        w = self.stall.update((now_ns - (self.t0_ns or 0)) * 1e-9, progress_m, e_ct_m, force_n,
+                              demand_n)
+        if w is not None and w.stalled:
+            return self._hold(now_ns, self._stalled(now_ns, w.force_n, w.span_s), ages)
+        if w is not None and w.gain_m >= self.stall_params.progress_m:
+            self.stalls = 0
+        return None
+
     def _supervise_contact(self, now_ns: int, box: tuple[float, float, float],
                            robots: list[tuple[float, float, float]]) -> list[Out]:
         """Update each robot's contact state; ``contact`` run events for what changed."""
@@ -444,12 +456,10 @@ class ControllerNode(Node):
             return events + self._hold(now_ns, f"singular: {exc}", ages)
         # with the task the end latches: the disengage that follows must not undo it
         self.path_done = out.path.done or (self.task is not None and self.path_done)
-        w = self.stall.update((now_ns - (self.t0_ns or 0)) * 1e-9, out.path.progress_m, out.path.e_ct_m,
-                              float(out.tau_m[0]), float(out.tau_d[0]))
-        if w is not None and w.stalled:
-            return events + self._hold(now_ns, self._stalled(now_ns, w.force_n, w.span_s), ages)
-        if w is not None and w.gain_m >= self.stall_params.progress_m:
-            self.stalls = 0  # real progress: a later stall gets the full set of retries
+        stalled = self._supervise_stall(now_ns, out.path.progress_m, out.path.e_ct_m,
+                                        float(out.tau_m[0]), float(out.tau_d[0]), ages)
+        if stalled is not None:
+            return events + stalled
         result = events + self._transition(now_ns, None)
         result += self._commands(now_ns, out.commands, out.r_dot_world)
         k = keys.status(self.run)
