@@ -8,8 +8,8 @@ msgspec, no msgspec decoding (each message refused by it at once, ~1 % of the ru
 the fast path as before), mcap's own ``Writer.add_message``, a LinkDecision built per
 decision, and the metrics re-read from the MCAP after the trial. What it cannot put
 back (the driver's leaner loop and checks, the messages' faster construction, the
-plant's direct chipmunk step and plate reading) runs in all three, so the ratio
-understates the gain. Times are the best of ``--rounds`` (default 2), the three
+plant's direct chipmunk step, plate reading, friction caps and wheel updates, the
+estimator's leaner filter steps) runs in all three, so the ratio understates the gain. Times are the best of ``--rounds`` (default 2), the three
 modes interleaved; "cpu" is the process's CPU time, steadier than wall under load.
 ``--profile``: where a no-log trial's time goes, by part (cProfile tottime, which
 inflates many small calls).

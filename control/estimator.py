@@ -26,15 +26,86 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from dataclasses import dataclass, replace
-from typing import Literal, Protocol
+from dataclasses import dataclass
+from functools import lru_cache
+from typing import Any, Literal, Protocol, cast
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from control.geometry import Array, wrap_angle
 
+# the gufuncs np.linalg.solve and inv call, without their ~2.5 us of argument checks
+# (None in a numpy that moved them: then the public functions)
+_ula: Any = getattr(np.linalg, "_umath_linalg", None)
+
 # 99.9 % chi-square quantiles by degrees of freedom (2 per tag; 1 for a heading)
 _CHI2_999 = {1: 10.83, 2: 13.82, 4: 18.47, 6: 22.46, 8: 26.12}
+
+# The filters below run ~10^4 times per trial on 3x3 and 6x6 matrices, where numpy's
+# per-call overhead is most of the cost. They build their matrices from Python floats
+# and cache what depends only on constants, but keep every numpy product as written:
+# the matrix products go to BLAS (fused multiply-adds, its own summation order), so
+# scalar code would change the last bits, and the simulation's logs with them.
+
+
+def _frozen(a: Array) -> Array:
+    a.flags.writeable = False  # shared by the cache: nobody may change it
+    return a
+
+
+@lru_cache(maxsize=64)
+def _diag2(a: float, b: float) -> Array:
+    """``np.diag([a, b])``, cached (a model's noise variances)."""
+    return _frozen(np.diag([a, b]))
+
+
+@lru_cache(maxsize=16)
+def _eye(n: int) -> Array:
+    return _frozen(np.eye(n))
+
+
+@lru_cache(maxsize=16)
+def _noise_eye(n: int, var: float) -> Array:
+    """``np.eye(n) * var``: the measurement noise R of ``n / 2`` tags."""
+    return _frozen(np.eye(n) * var)
+
+
+@lru_cache(maxsize=256)
+def _cv_step(dt_s: float, sigma_acc: float, sigma_alpha: float) -> tuple[Array, Array]:
+    """F and Q of :func:`predict_constant_velocity` for one step (the box's steps repeat:
+    the tracker's period)."""
+    f = np.eye(6)
+    f[0, 3] = f[1, 4] = f[2, 5] = dt_s
+    g = np.zeros((6, 3))
+    g[0, 0] = g[1, 1] = g[2, 2] = 0.5 * dt_s**2
+    g[3, 0] = g[4, 1] = g[5, 2] = dt_s
+    q = g @ np.diag([sigma_acc**2, sigma_acc**2, sigma_alpha**2]) @ g.T
+    return _frozen(f), _frozen(q)
+
+
+def _solve(a: Array, b: Array) -> Array:
+    """``np.linalg.solve(a, b)`` for a square ``a`` and a vector ``b`` (same LAPACK call)."""
+    if _ula is None:  # pragma: no cover
+        return cast(Array, np.linalg.solve(a, b))
+    with np.errstate(invalid="call", call=_singular, over="ignore", divide="ignore",
+                     under="ignore"):
+        r: Array = _ula.solve1(a, b, signature="dd->d")
+    return r
+
+
+def _inv(a: Array) -> Array:
+    """``np.linalg.inv(a)`` (same LAPACK call)."""
+    if _ula is None:  # pragma: no cover
+        return cast(Array, np.linalg.inv(a))
+    with np.errstate(invalid="call", call=_singular, over="ignore", divide="ignore",
+                     under="ignore"):
+        r: Array = _ula.inv(a, signature="d->d")
+    return r
+
+
+def _singular(err: str, flag: int) -> None:
+    raise np.linalg.LinAlgError("Singular matrix")
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,12 +146,14 @@ def predict_unicycle(st: EkfState, v_mps: float, omega_radps: float, dt_s: float
     >>> s.x.round(6).tolist()
     [1.0, 0.0, 0.0]
     """
-    x, y, th = st.x
+    x, y, th = st.x.tolist()
     c, s = math.cos(th), math.sin(th)
     xn = np.array([x + v_mps * dt_s * c, y + v_mps * dt_s * s, wrap_angle(th + omega_radps * dt_s)])
-    f = np.array([[1.0, 0.0, -v_mps * dt_s * s], [0.0, 1.0, v_mps * dt_s * c], [0.0, 0.0, 1.0]])
-    g = np.array([[dt_s * c, 0.0], [dt_s * s, 0.0], [0.0, dt_s]])
-    q = g @ np.diag([sigma_v**2, sigma_omega**2]) @ g.T
+    # flat lists reshaped: the same C-ordered arrays, half the cost of nested ones
+    f = np.array([1.0, 0.0, -v_mps * dt_s * s, 0.0, 1.0, v_mps * dt_s * c, 0.0, 0.0, 1.0]
+                 ).reshape(3, 3)
+    g = np.array([dt_s * c, 0.0, dt_s * s, 0.0, 0.0, dt_s]).reshape(3, 2)
+    q = g @ _diag2(sigma_v**2, sigma_omega**2) @ g.T
     return EkfState(xn, f @ st.P @ f.T + q)
 
 
@@ -92,14 +165,11 @@ def predict_constant_velocity(st: EkfState, dt_s: float, sigma_acc: float,
     >>> s.x.round(6).tolist()
     [0.2, 0.0, 0.0, 0.1, 0.0, 0.0]
     """
-    f = np.eye(6)
-    f[0, 3] = f[1, 4] = f[2, 5] = dt_s
+    # the cache keys by value, and -0.0 == 0.0: a zero step is built afresh, its sign kept
+    step = _cv_step if dt_s != 0.0 else _cv_step.__wrapped__
+    f, q = step(dt_s, sigma_acc, sigma_alpha)
     xn = f @ st.x
     xn[2] = wrap_angle(xn[2])
-    g = np.zeros((6, 3))
-    g[0, 0] = g[1, 1] = g[2, 2] = 0.5 * dt_s**2
-    g[3, 0] = g[4, 1] = g[5, 2] = dt_s
-    q = g @ np.diag([sigma_acc**2, sigma_acc**2, sigma_alpha**2]) @ g.T
     return EkfState(xn, f @ st.P @ f.T + q)
 
 
@@ -131,29 +201,28 @@ def update_tags_nis(st: EkfState, tags: Array, offsets: Array, sigma_m: float,
     >>> ok, round(nis, 1)  # 1 m off: far beyond the 99.9 % gate
     (False, 66.7)
     """
-    th = float(st.x[2])
+    x0, x1, th = st.x[:3].tolist()
     c, s = math.cos(th), math.sin(th)
-    o = np.asarray(offsets, dtype=float)
+    o = offsets.tolist() if isinstance(offsets, np.ndarray) else np.asarray(offsets, float).tolist()
     k = len(o)
     n = len(st.x)
-    h = np.zeros((2 * k, n))
-    z_pred = np.zeros(2 * k)
-    for i, (ox, oy) in enumerate(o):
-        z_pred[2 * i] = st.x[0] + c * ox - s * oy
-        z_pred[2 * i + 1] = st.x[1] + s * ox + c * oy
-        h[2 * i, 0] = h[2 * i + 1, 1] = 1.0
-        h[2 * i, 2] = -s * ox - c * oy
-        h[2 * i + 1, 2] = c * ox - s * oy
-    innov = np.asarray(tags, dtype=float).reshape(-1) - z_pred
-    r = np.eye(2 * k) * sigma_m**2
+    pad = [0.0] * (n - 3)
+    hs: list[float] = []  # H, row by row
+    zp: list[float] = []
+    for ox, oy in o:
+        zp += [x0 + c * ox - s * oy, x1 + s * ox + c * oy]
+        hs += [1.0, 0.0, -s * ox - c * oy, *pad, 0.0, 1.0, c * ox - s * oy, *pad]
+    h = np.array(hs).reshape(2 * k, n)
+    innov = np.asarray(tags, dtype=float).reshape(-1) - np.array(zp)
+    r = _noise_eye(2 * k, sigma_m**2)
     s_mat = h @ st.P @ h.T + r
-    d2 = float(innov @ np.linalg.solve(s_mat, innov))
+    d2 = float(innov @ _solve(s_mat, innov))
     if gate and d2 > _CHI2_999.get(2 * k, 3.0 * 2 * k):
         return st, False, d2
-    gain = st.P @ h.T @ np.linalg.inv(s_mat)
+    gain = st.P @ h.T @ _inv(s_mat)
     x = st.x + gain @ innov
     x[2] = wrap_angle(x[2])
-    i_kh = np.eye(n) - gain @ h
+    i_kh = _eye(n) - gain @ h
     p = i_kh @ st.P @ i_kh.T + gain @ r @ gain.T  # Joseph form: stays symmetric PSD
     return EkfState(x, p), True, d2
 
@@ -358,6 +427,7 @@ class HistoryEkf:
         self.model, self.horizon_ns = model, horizon_ns
         self._cps: list[Checkpoint] = [Checkpoint(t0_ns, "start", st0, tuple(u0))]
         self.dropped = 0  # events older than the history
+        self.events = 0  # events added (not dropped): a reader's cache key
         self.replayed = 0  # events re-applied after a late one (the cost of lateness)
 
     @property
@@ -378,9 +448,11 @@ class HistoryEkf:
         """A new input in effect from ``stamp_ns``; False if older than the history."""
         return self._insert(Checkpoint(stamp_ns, "input", self._cps[0].state, tuple(u))) is not None
 
-    def add_tags(self, stamp_ns: int, tags: Array, offsets: Array, sigma_m: float,
+    def add_tags(self, stamp_ns: int, tags: ArrayLike, offsets: ArrayLike, sigma_m: float,
                  gate: bool = True) -> MeasurementResult | None:
-        """Tag positions measured at ``stamp_ns``; None if older than the history."""
+        """Tag positions measured at ``stamp_ns`` (k x 2, world frame, and their k x 2
+        offsets in the body frame: arrays or nested sequences, copied); None if older
+        than the history."""
         z = np.array(tags, dtype=float)
         offs = np.array(offsets, dtype=float)
         cp = Checkpoint(stamp_ns, "tags", self._cps[0].state, (), z, offs, sigma_m, gate)
@@ -419,28 +491,36 @@ class HistoryEkf:
         if ev.stamp_ns < cps[0].stamp_ns:
             self.dropped += 1
             return None
-        i = bisect_right(cps, ev.stamp_ns, key=_stamp)  # after equal stamps: arrival order
+        self.events += 1
+        if ev.stamp_ns >= cps[-1].stamp_ns:  # the newest: bisect's answer without its calls
+            i = len(cps)
+        else:
+            i = bisect_right(cps, ev.stamp_ns, key=_stamp)  # after equal stamps: arrival order
         cps.insert(i, ev)
         for j in range(i, len(cps)):
             cps[j] = self._apply(cps[j - 1], cps[j])
         self.replayed += len(cps) - 1 - i
         done = cps[i]
-        cut = bisect_right(cps, cps[-1].stamp_ns - self.horizon_ns, key=_stamp) - 1
-        if cut > 0:  # keep the last checkpoint at or before the horizon as the base
-            del cps[:cut]
+        oldest = cps[-1].stamp_ns - self.horizon_ns
+        if len(cps) > 2 and cps[1].stamp_ns <= oldest:  # else nothing to cut (cut <= 0)
+            cut = bisect_right(cps, oldest, key=_stamp) - 1
+            del cps[:cut]  # keep the last checkpoint at or before the horizon as the base
         return done
 
     def _apply(self, prev: Checkpoint, ev: Checkpoint) -> Checkpoint:
         st = self.model.predict(prev.state, prev.u, (ev.stamp_ns - prev.stamp_ns) * 1e-9)
+        # Checkpoint(...) in full, not dataclasses.replace: ~6 us less on every event
         if ev.kind in ("start", "input"):
-            return replace(ev, state=st)
+            return Checkpoint(ev.stamp_ns, ev.kind, st, ev.u, ev.z, ev.offsets, ev.sigma_m,
+                              ev.gate, ev.accepted, ev.nis)
         assert ev.z is not None
         if ev.kind == "heading":
             new, ok, nis = update_heading(st, float(ev.z[0]), ev.sigma_m, ev.gate)
         else:
             assert ev.offsets is not None
             new, ok, nis = update_tags_nis(st, ev.z, ev.offsets, ev.sigma_m, ev.gate)
-        return replace(ev, state=new, u=prev.u, accepted=ok, nis=nis)
+        return Checkpoint(ev.stamp_ns, ev.kind, new, prev.u, ev.z, ev.offsets, ev.sigma_m,
+                          ev.gate, ok, nis)
 
 
 def _stamp(cp: Checkpoint) -> int:

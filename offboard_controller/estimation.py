@@ -56,6 +56,9 @@ class BodyEstimator:
         self._raw_ns: int | None = None
         # recent odometry (stamp_ns, v, omega), also before the filter starts: it restarts with it
         self._odom: list[tuple[int, float, float]] = []
+        # the last read's (t_ns, filter, its event count, x): a tick reads the box's pose
+        # and velocity at the same instant, one prediction for both
+        self._read: tuple[int, HistoryEkf, int, list[float]] | None = None
 
     @property
     def st(self) -> EkfState | None:
@@ -98,8 +101,8 @@ class BodyEstimator:
             return
         if self.filter is None:
             self.filter = self._start(msg)
-        r = self.filter.add_tags(msg.stamp_ns, np.array(msg.tags_world_m),
-                                 np.array(msg.tag_offsets_body_m), self.sigma, gate=self.cfg.gate)
+        r = self.filter.add_tags(msg.stamp_ns, msg.tags_world_m, msg.tag_offsets_body_m,
+                                 self.sigma, gate=self.cfg.gate)  # it makes its own arrays
         if r is None:
             self.dropped_old += 1
         elif not r.accepted:
@@ -124,6 +127,14 @@ class BodyEstimator:
         """The filter's full estimate at ``now_ns`` (None without one); a pure read."""
         return None if self.cfg.kind == "raw" or self.filter is None else self.filter.state_at(now_ns)
 
+    def _x_at(self, f: HistoryEkf, now_ns: int) -> list[float]:
+        r = self._read
+        if r is not None and r[0] == now_ns and r[1] is f and r[2] == f.events:
+            return r[3]
+        x: list[float] = f.state_at(now_ns).x.tolist()
+        self._read = (now_ns, f, f.events, x)
+        return x
+
     def ready(self) -> bool:
         return self._raw is not None if self.cfg.kind == "raw" else self.filter is not None
 
@@ -132,14 +143,15 @@ class BodyEstimator:
         if self.cfg.kind == "raw" or self.filter is None:
             assert self._raw is not None
             return self._raw
-        return self.filter.pose_at(now_ns)
+        x = self._x_at(self.filter, now_ns)
+        return x[0], x[1], x[2]
 
     def velocity(self, now_ns: int) -> tuple[float, float, float]:
         """The box's (vx, vy, omega) at ``now_ns``; zeros for a robot or without a filter."""
         if self.cfg.kind == "raw" or self.filter is None or not self.is_box:
             return 0.0, 0.0, 0.0
-        x = self.filter.state_at(now_ns).x
-        return float(x[3]), float(x[4]), float(x[5])
+        x = self._x_at(self.filter, now_ns)
+        return x[3], x[4], x[5]
 
 
 def fuse_contact_heading(box: BodyEstimator, robots: list[BodyEstimator], forces_n: list[float],

@@ -5,6 +5,8 @@ from __future__ import annotations
 import math
 from typing import Any
 
+from pymunk._chipmunk import lib as _lib
+
 from plant_sim.marine import MarineWorld, boat_start_poses
 from plant_sim.world import WatchdogChange, World
 from testbed import keys
@@ -130,10 +132,12 @@ def _detail(c: WatchdogChange, command: str = "wheel") -> str:
 
 
 def _state(name: str, b: Any) -> BodyState:
-    p, v = b.position, b.velocity  # pymunk properties are costly: read each once
+    # chipmunk's getters, as pymunk's properties call them, without their per-call wrapping
+    c = b._body
+    p, v = _lib.cpBodyGetPosition(c), _lib.cpBodyGetVelocity(c)
     # angles wrap to (-pi, pi] everywhere (pymunk's accumulates whole turns)
-    return BodyState(name, p.x, p.y, math.remainder(b.angle, 2 * math.pi), v.x, v.y,
-                     b.angular_velocity)
+    return BodyState(name, p.x, p.y, math.remainder(_lib.cpBodyGetAngle(c), 2 * math.pi),
+                     v.x, v.y, _lib.cpBodyGetAngularVelocity(c))
 
 
 def build(sc: Scenario, box_pose: tuple[float, float, float], robot_id: int | None) -> Node:

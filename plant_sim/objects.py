@@ -55,6 +55,7 @@ import math
 from dataclasses import dataclass, field
 
 import pymunk
+from pymunk._chipmunk import lib as _lib  # chipmunk itself: the caps' reads and writes
 
 from testbed.scenario import BoxConfig, box_spec
 from testbed.shapes import (
@@ -200,10 +201,18 @@ class FloorFriction:
         space.add(self.pivot, self.gear)
 
     def update(self, dt_s: float) -> None:
-        """Caps for the coming step, from the twist now and the last step's impulses."""
-        self.pivot.max_force, self.gear.max_force = friction_caps(
-            self.limits, self.body.velocity.length, self.body.angular_velocity,
-            self.pivot.impulse / dt_s, self.gear.impulse / dt_s, self.v_stick_mps)
+        """Caps for the coming step, from the twist now and the last step's impulses.
+
+        The chipmunk calls pymunk's properties make, made directly (a few microseconds
+        at the drive rate); the speed as ``Vec2d.length`` computes it."""
+        body, pivot, gear = self.body._body, self.pivot._constraint, self.gear._constraint
+        v = _lib.cpBodyGetVelocity(body)
+        f, tau = friction_caps(
+            self.limits, math.sqrt(v.x**2 + v.y**2), _lib.cpBodyGetAngularVelocity(body),
+            _lib.cpConstraintGetImpulse(pivot) / dt_s, _lib.cpConstraintGetImpulse(gear) / dt_s,
+            self.v_stick_mps)
+        _lib.cpConstraintSetMaxForce(pivot, f)
+        _lib.cpConstraintSetMaxForce(gear, tau)
 
 
 @dataclass(eq=False)

@@ -114,9 +114,10 @@ class _PlateImpulse:
             self._contact = True
 
     def __call__(self, plate: pymunk.Body) -> tuple[float, bool]:
-        n = plate.rotation_vector
+        body = plate._body
+        n = _lib.cpBodyGetRotation(body)  # plate.rotation_vector without its Vec2d
         self._nx, self._ny, self._total, self._contact = n.x, n.y, 0.0, False
-        _lib.cpBodyEachArbiter(plate._body, self._callback, _ffi.NULL)
+        _lib.cpBodyEachArbiter(body, self._callback, _ffi.NULL)
         return self._total, self._contact
 
 
@@ -371,7 +372,7 @@ class World:
     def _drive(self, rs: RobotState, dt: float) -> None:
         """Ramp the wheels and move the ground body for the next ``dt`` seconds."""
         r = self.robot_cfg
-        if self._torque_drive(rs):
+        if r.command == "torque" and self._torque_drive(rs):
             pass  # torque mode: the wheels turn with the body; its motors push it (below)
         elif rs.base_stopped:
             # both wheels scale down together, the faster at base_decel: the robot stops on
@@ -387,9 +388,11 @@ class World:
         v_w = 0.5 * (rs.left_mps + rs.right_mps)
         w_w = (rs.right_mps - rs.left_mps) / r.track_m
         # the heading at mid-interval: the wheels push along where the robot will point
-        th = rs.body.angle + 0.5 * w_w * dt
-        rs.ground.velocity = (v_w * math.cos(th), v_w * math.sin(th))
-        rs.ground.angular_velocity = w_w
+        # (chipmunk's getters and setters that pymunk's properties wrap, called directly)
+        th = _lib.cpBodyGetAngle(rs.body._body) + 0.5 * w_w * dt
+        ground = rs.ground._body
+        _lib.cpBodySetVelocity(ground, (v_w * math.cos(th), v_w * math.sin(th)))
+        _lib.cpBodySetAngularVelocity(ground, w_w)
         # odometry counts wheel turns: it drifts with scale error and gyro-like bias
         v_o = v_w * (1.0 + r.odom_scale_error)
         w_o = w_w * (1.0 + r.odom_scale_error) + r.odom_omega_bias_radps
@@ -482,7 +485,8 @@ class World:
 
     # -- reading -----------------------------------------------------------
     def plate_angle_rad(self, rs: RobotState) -> float:
-        return math.remainder(rs.plate.angle - rs.body.angle, 2 * math.pi)
+        angle = _lib.cpBodyGetAngle  # what pymunk's Body.angle returns, without its wrapper
+        return math.remainder(angle(rs.plate._body) - angle(rs.body._body), 2 * math.pi)
 
     def lateral_speed_mps(self, robot_id: int) -> float:
         b = self.robots[robot_id - 1].body
@@ -491,5 +495,9 @@ class World:
     def bodies(self) -> list[tuple[str, pymunk.Body]]:
         """Every body by its truth name: the object's (``box``, and ``box_b`` for a hinged
         object's part b: :data:`testbed.shapes.BODY_NAMES`), then ``robot_<id>``."""
-        return ([*zip(BODY_NAMES, self.obj.bodies)]
+        named: list[tuple[str, pymunk.Body]] | None = self.__dict__.get("_named")
+        if named is None:  # built once: the bodies stay for the world's life
+            named = self.__dict__["_named"] = (
+                [*zip(BODY_NAMES, self.obj.bodies)]
                 + [(f"robot_{rs.robot_id}", rs.body) for rs in self.robots])
+        return list(named)

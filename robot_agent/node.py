@@ -98,6 +98,9 @@ class RobotAgentNode(Node):
         self.torque_mode = False  # the last command was a torque one
         self.last_cmd_ns: int | None = None
         self._cmd_key = keys.cmd(self.run, robot_id)
+        # the keys it publishes on, built once (a key costs a validated f-string per message)
+        self._wheels_key = keys.wheels(self.run, robot_id)
+        self._force_key, self._odom_key = keys.force(self.run, robot_id), keys.odom(self.run, robot_id)
         # the controller's limits: it executes nothing faster than the law would command (the
         # hardware's limits are the base's, applied in the plant)
         self.limits = sc.controller.robot
@@ -156,23 +159,23 @@ class RobotAgentNode(Node):
 
     def on_timer(self, name: str, now_ns: int) -> list[Out]:
         if name == "wheels" and self.torque_mode and not self._stale(now_ns):
-            k = keys.wheels(self.run, self.id)
+            k = self._wheels_key
             return [(k, WheelTorqueCommand(now_ns, self.next_seq(k), self.id, *self.torque))]
         if name == "wheels":
             # on board: after the robot-level law; no ramp here: the base ramps (one ramp)
             v, w = saturate(*self._setpoint(now_ns), self.limits)
             half = 0.5 * self.sc.robot.track_m * w
-            k = keys.wheels(self.run, self.id)
+            k = self._wheels_key
             return [(k, WheelCommand(now_ns, self.next_seq(k), self.id, v - half, v + half))]
         if name == "force":
             f = self.sensor.reading_n()
             if f is None:
                 return []
-            k = keys.force(self.run, self.id)
+            k = self._force_key
             return [(k, ForceReading(now_ns, self.next_seq(k), self.id, f))]
         if name == "odom" and self.odom is not None:
             o = self.odom
-            k = keys.odom(self.run, self.id)
+            k = self._odom_key
             return [(k, Odometry(now_ns, self.next_seq(k), self.id, o.x_m, o.y_m, o.heading_rad,
                                  o.v_mps, o.omega_radps))]
         return []

@@ -46,7 +46,7 @@ from testbed import keys
 from testbed.codec import MAX_MESSAGE_BYTES, DecodeError, decode, max_bytes, schema_name
 from testbed.config import ConfigError, parse_value
 from testbed.impair import LinkTable, profile_from_dict
-from testbed.messages import ImpairmentUpdate, ParamUpdate, RunEvent
+from testbed.messages import MESSAGE_TYPES, ImpairmentUpdate, ParamUpdate, RunEvent
 from testbed.node import Node, Out
 from testbed.scenario import TrustConfig
 
@@ -82,6 +82,10 @@ def parse_ack(detail: str) -> tuple[str, int] | None:
     :meth:`DriverCore.applied`): ``"... (from inject@17 seq 0)"`` -> ("inject@17", 0)."""
     m = _ACK.search(detail)
     return (m.group(1), int(m.group(2))) if m else None
+
+
+_KeyInfo = tuple[keys.Expected, int, tuple[tuple[str, Any], ...], frozenset[type]]
+"""A key's table row, payload size limit, ids to match and the classes it may carry."""
 
 
 class Rejected(Exception):
@@ -131,30 +135,36 @@ class DriverCore:
         self._admitted: tuple[str, int] = ("?", 0)  # the last admitted message's session
         self._reported = 0
         self._next_summary_ns = 0
-        self._keys: dict[str, tuple[keys.Expected, int, tuple[tuple[str, Any], ...]]] = {}
+        self._keys: dict[str, _KeyInfo] = {}
         self._future_of: TrustConfig | None = None
         self._max_future_ns = 0
 
     # -- the checks ---------------------------------------------------------
-    def _key(self, key: str) -> tuple[keys.Expected, int, tuple[tuple[str, Any], ...]]:
-        """What the checks need of a key (its table row, size limit and ids), once per key."""
+    def _key(self, key: str) -> _KeyInfo:
+        """What the checks need of a key (its table row, size limit, ids and the message
+        classes it may carry), once per key."""
         info = self._keys.get(key)
         if info is None:
             expect = keys.expected(key)
             limit = max(map(max_bytes, expect.schemas)) if expect.schemas else MAX_MESSAGE_BYTES
-            info = self._keys[key] = (expect, limit, tuple(expect.ids.items()))
+            classes = frozenset(MESSAGE_TYPES[n][0] for n in expect.schemas if n in MESSAGE_TYPES)
+            info = self._keys[key] = (expect, limit, tuple(expect.ids.items()), classes)
         return info
 
     def decode(self, key: str, payload: bytes) -> Any:
         """Size, schema and type checks; raises :class:`Rejected`."""
-        expect, limit, ids = self._key(key)
+        return self._decode(self._keys.get(key) or self._key(key), key, payload)
+
+    def _decode(self, info: _KeyInfo, key: str, payload: bytes) -> Any:
+        expect, limit, ids, classes = info
         if len(payload) > limit:
             raise Rejected("oversized", f"{key}: {len(payload)} bytes, limit {limit}")
         try:
             msg = decode(payload)
         except DecodeError as exc:
             raise Rejected("malformed", f"{key}: {exc}") from None
-        if expect.schemas and schema_name(msg) not in expect.schemas:
+        # decode gives the registered classes exactly: the class stands for its schema name
+        if expect.schemas and type(msg) not in classes:
             raise Rejected("wrong_type", f"{key}: {schema_name(msg)}, expected "
                            f"{' or '.join(sorted(expect.schemas))}")
         for name, want in ids:
@@ -166,7 +176,11 @@ class DriverCore:
     def admit(self, key: str, msg: Any, sender: str, epoch: int, now_ns: int) -> None:
         """Sender and freshness at delivery time; raises :class:`Rejected`, else records
         the seq (so per-session state grows only with the keys' own publishers)."""
-        owner = self._key(key)[0].publisher
+        self._admit(self._keys.get(key) or self._key(key), key, msg, sender, epoch, now_ns)
+
+    def _admit(self, info: _KeyInfo, key: str, msg: Any, sender: str, epoch: int,
+               now_ns: int) -> None:
+        owner = info[0].publisher
         if owner is not None and sender != owner:
             raise Rejected("sender", f"{key}: published by {sender!r}, which is {owner!r}'s key")
         stamp = getattr(msg, "stamp_ns", None)
@@ -197,9 +211,10 @@ class DriverCore:
 
     def check(self, key: str, payload: bytes, sender: str, epoch: int, now_ns: int) -> Any:
         """All checks at once (the simulation driver and resim); None if rejected."""
+        info = self._keys.get(key) or self._key(key)
         try:
-            msg = self.decode(key, payload)
-            self.admit(key, msg, sender, epoch, now_ns)
+            msg = self._decode(info, key, payload)
+            self._admit(info, key, msg, sender, epoch, now_ns)
             return msg
         except Rejected as r:
             self.reject(r, now_ns)
@@ -256,7 +271,9 @@ class DriverCore:
         """``fn(*args)`` of the node, plus any events due; an exception becomes a counted
         ``error`` event instead of reaching the driver's thread."""
         try:
-            outs = list(fn(*args) or [])
+            outs = fn(*args)
+            if type(outs) is not list:  # a list is used as it is (the driver only reads it)
+                outs = list(outs or [])
         except Exception as exc:  # a node bug must not kill the driver's thread
             self.errors += 1
             log.exception("%s: %s raised", self.node.name, what)

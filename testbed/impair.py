@@ -143,6 +143,15 @@ class Link:
         self.hook = hook
         self._z = 0.0  # AR(1) state of the jitter copula
         self._lost_last = False  # correlated Bernoulli state
+
+    @property
+    def profile(self) -> LinkProfile:
+        return self._profile
+
+    @profile.setter
+    def profile(self, p: LinkProfile) -> None:
+        # whether it is ideal, decided once per (live) change, not per message
+        self._profile, self._ideal = p, p == IDEAL
         self._ge_bad = False  # Gilbert-Elliott state
         self._busy_until_ns = 0
         self._queue: deque[int] = deque()  # transmit-finish times of queued messages
@@ -219,7 +228,7 @@ class Link:
         p = self.profile
         c = self.counters
         c.offered += 1
-        if p.ideal:
+        if self._ideal:
             c.delivered += 1
             self._decide(key, "delivered", 0, now_ns)
             return [(now_ns, payload)]

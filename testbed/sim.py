@@ -55,7 +55,9 @@ class SimDriver:
         admin = [f"tb/{run_id}/admin/set", f"tb/{run_id}/admin/impair"]
         self.links = links
         self.sink = sink
-        if sink is not None and sink.record_decisions:  # no hooks: no per-message calls
+        # no hooks: no per-message calls, and no message seq or order to note for them
+        self._hooked = sink is not None and sink.record_decisions
+        if self._hooked:
             links.hook = self._on_decision
             for lk in links.links.values():
                 lk.hook = self._on_decision
@@ -127,27 +129,30 @@ class SimDriver:
     def _publish(self, sender: str, outs: list[Out] | None) -> None:
         if not outs:
             return
-        sink, links, now = self.sink, self.links, self.now_ns
-        dead, heap, push = self.dead, self._heap, heapq.heappush
+        sink, links, now, hooked = self.sink, self.links, self.now_ns, self._hooked
+        dead, heap, push, routes = self.dead, self._heap, heapq.heappush, self._routes
         epoch = self.epochs.get(sender, SIM_EPOCH)
         for key, msg in outs:
             payload = encode(msg)
             if sink is not None:  # the session names the payload (restarts reuse seqs)
                 sink.on_publish(key, payload, msg, sender, now, epoch)
-            self._cur_seq = int(getattr(msg, "seq", -1))
+            if hooked:
+                self._cur_seq = int(getattr(msg, "seq", -1))
             if type(msg) is ImpairmentUpdate:  # one link table here: applied once, at once
                 try:
                     apply_impairment(links, msg)
                 except Rejected as r:
                     log.warning("impairment update from %s ignored: %s", sender, r)
-            receivers = self._routes.get(key)
+            receivers = routes.get(key)
             if receivers is None:
                 receivers = self._receivers(key)
             for node in receivers:
-                if node.name in dead:
+                name = node.name
+                if dead and name in dead:
                     continue
-                link = links.link(sender, node.name, key)
-                self._next_order = self._counter
+                link = links.link(sender, name, key)
+                if hooked:
+                    self._next_order = self._counter
                 for at_ns, data in link.submit(now, key, payload):
                     # >= 1 ns in flight: a delivery never ties with the instant that caused it,
                     # so "deliveries before timers at equal times" is a total, replayable order
@@ -175,31 +180,35 @@ class SimDriver:
         """Process one event; False when nothing is left."""
         if not self._heap:
             return False
-        self._event(*heapq.heappop(self._heap))
+        self._event(heapq.heappop(self._heap))
         return True
 
-    def _event(self, t_ns: int, kind: int, _order: int, item: Any) -> None:
+    def _event(self, ev: tuple[int, int, int, Any]) -> None:
+        t_ns, kind, _, item = ev
         self.now_ns = t_ns
         self.events_processed += 1
         if kind == _DELIVER:
             node, key, data, sender, epoch = item
             name = node.name
-            if self.nodes[name] is not node or name in self.dead:
+            if self.nodes[name] is not node or (self.dead and name in self.dead):
                 return  # to a dead process, or to the one a restart replaced
             core = self.cores[name]
             msg = core.check(key, data, sender, epoch, t_ns)
             if msg is not None:
-                self._publish(name, core.deliver(key, msg, t_ns))
+                outs = core.deliver(key, msg, t_ns)
+                if outs:
+                    self._publish(name, outs)
         elif kind == _TIMER:
             node, timer = item
             name = node.name
-            if self.nodes[name] is not node or name in self.dead:
+            if self.nodes[name] is not node or (self.dead and name in self.dead):
                 return
             self._counter += 1
             heapq.heappush(self._heap, (t_ns + timer.period_ns, _TIMER, self._counter,
                                         (node, timer)))
-            self._publish(name, self.cores[name].call("on_timer", t_ns, node.on_timer,
-                                                      timer.name, t_ns))
+            outs = self.cores[name].call("on_timer", t_ns, node.on_timer, timer.name, t_ns)
+            if outs:
+                self._publish(name, outs)
         else:
             fn, sender = item
             self._publish(sender, fn(t_ns))
@@ -208,9 +217,14 @@ class SimDriver:
         """Run events with time < ``t_end_ns`` (or until ``stop()``); returns now."""
         self.start()
         heap, pop, event = self._heap, heapq.heappop, self._event
+        if stop is None:
+            while heap and heap[0][0] < t_end_ns:
+                event(pop(heap))
+            self.now_ns = max(self.now_ns, t_end_ns)
+            return self.now_ns
         while heap and heap[0][0] < t_end_ns:
-            event(*pop(heap))
-            if stop is not None and stop():
+            event(pop(heap))
+            if stop():
                 break
         else:
             self.now_ns = max(self.now_ns, t_end_ns)

@@ -56,6 +56,7 @@ class TrackerNode(Node):
                 half = h.length_m / 2 - inset
                 self.tags[name] = ((half - h.xg_m, 0.0), (-half - h.xg_m, 0.0))
         self.bias: dict[str, tuple[float, float, int]] = {}  # body -> (b_x, b_y, stamp_ns)
+        self._keys: dict[str, str] = {}  # body -> its tracked key, built once
 
     def subscriptions(self) -> list[str]:
         return [keys.truth(self.run)]
@@ -120,7 +121,7 @@ class TrackerNode(Node):
             (ox1, oy1), (ox2, oy2) = offsets
             heading = math.atan2(y1 - y2, x1 - x2) - math.atan2(oy1 - oy2, ox1 - ox2)
             heading = math.remainder(heading, 2 * math.pi)
-            k = keys.tracked(self.run, b.name)
+            k = self._keys.get(b.name) or self._keys.setdefault(b.name, keys.tracked(self.run, b.name))
             # stamp = when the truth was sampled, so receivers see the tracker's own lag
             out.append((k, TrackedPose(self.truth.stamp_ns, self.next_seq(k), b.name,
                                        0.5 * (x1 + x2), 0.5 * (y1 + y2), heading, tags, offsets)))
