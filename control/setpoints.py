@@ -68,6 +68,24 @@ no assignment of robots to the allowed faces can produce (wrong directions,
 or no room for the robots); a torque demand above the best authority raises
 it with the best plan attached (``best_plan``), so a caller may accept less. When a robot is lost
 (or added), :func:`replan` solves (P) again for the surviving set.
+
+**Blocked stretches.** A lost robot's base stops where it died, often on a
+face. ``blocked=((face, s_lo, s_hi), ...)`` marks stretches of faces that
+something else occupies (:func:`blocked_by` turns robot poses into them).
+No plate centre may lie within e = max(plate width, robot width) / 2 +
+clearance of a blocked stretch: the plate does not overlap it, and a robot's
+body keeps the same clearance from what stands there as from a neighbour
+(for a robot square on a face, whose stretch is its width, this is the
+spacing rule). Face f's feasible set becomes a union of closed free
+intervals, [m, L_f - m] minus the open intervals (s_lo - e, s_hi + e).
+It is handled exactly, as the faces are: step (1) enumerates assignments of
+robots to free intervals (how many in each interval of each allowed face,
+in face then interval order), and each robot's bounds in (P), the relaxation
+and the starts are its interval's. Two intervals of one face are at least
+2 e > spacing apart, so only robots in the same interval need the spacing
+constraint. With no stretch (or none on an allowed face) every face is one
+interval and the search is exactly the unblocked one. A face left with no
+room is named in the error when nothing else works.
 """
 
 from __future__ import annotations
@@ -265,6 +283,11 @@ class SetpointParams:
     def spacing_m(self) -> float:
         return max(self.robot_width_m, self.plate_width_m) + self.clearance_m
 
+    @property
+    def blocked_margin_m(self) -> float:
+        """e: the least distance from a plate centre to a blocked stretch [m]."""
+        return 0.5 * max(self.robot_width_m, self.plate_width_m) + self.clearance_m
+
 
 @dataclass(frozen=True, slots=True)
 class Contact:
@@ -316,26 +339,36 @@ class _Slots:
     fmax: Array
     a_eq: Array  # force rows (push direction, and lateral where any face has a component)
     b_eq: Array
-    pairs: tuple[tuple[int, int], ...]  # neighbours on a face, s_j - s_i >= spacing
+    pairs: tuple[tuple[int, int], ...]  # neighbours in an interval, s_j - s_i >= spacing
     spacing_m: float
 
 
-def _slots(obj: ConvexObject, demand: PushDemand, faces: Sequence[int],
+# A free interval of a face: (face, lo_m, hi_m), where plate centres may go.
+_Segment = tuple[int, float, float]
+
+
+def _whole_faces(obj: ConvexObject, faces: Sequence[int], params: SetpointParams) -> list[_Segment]:
+    return [(f, params.margin_m, obj.face(f).length_m - params.margin_m) for f in faces]
+
+
+def _slots(obj: ConvexObject, demand: PushDemand, segments: Sequence[_Segment],
            traction: Sequence[float], params: SetpointParams) -> _Slots:
+    """One assignment: robot i in free interval ``segments[i]`` (sorted, as enumerated)."""
     gx, gy = obj.centroid_m()
     ex, ey = math.cos(demand.direction_rad), math.sin(demand.direction_rad)
     r0, lo, hi, rows = [], [], [], []
-    for f in faces:
+    faces = [f for f, _, _ in segments]
+    for f, s_lo, s_hi in segments:
         fc = obj.face(f)
         r0.append((fc.start_m[0] - gx) * fc.normal[1] - (fc.start_m[1] - gy) * fc.normal[0])
-        lo.append(params.margin_m)
-        hi.append(fc.length_m - params.margin_m)
+        lo.append(s_lo)
+        hi.append(s_hi)
         rows.append((fc.normal[0] * ex + fc.normal[1] * ey, -fc.normal[0] * ey + fc.normal[1] * ex))
     a = np.array(rows).T
     b = np.array([demand.force_n, 0.0])
     # drop an identically zero row (no face pushes sideways): SLSQP needs independent rows
     keep = [j for j in range(2) if np.any(np.abs(a[j]) > 1e-12) or b[j] != 0.0]
-    pairs = tuple((i, i + 1) for i in range(len(faces) - 1) if faces[i] == faces[i + 1])
+    pairs = tuple((i, i + 1) for i in range(len(faces) - 1) if segments[i] == segments[i + 1])
     return _Slots(tuple(faces), np.array(r0), np.array(lo), np.array(hi),
                   np.asarray(traction, dtype=float), a[keep], b[keep],
                   pairs, params.spacing_m)
@@ -496,13 +529,14 @@ def _nlp(sl: _Slots, s0: Array, start: tuple[float, Array, float, Array], t0_nm:
 
 
 def _start(sl: _Slots, q: int) -> Array | None:
-    """Deterministic start q for one assignment (None if the robots do not fit a face):
-    0 = spread over each face, 1 = bunched at its middle, >= 2 = golden-ratio spaced."""
+    """Deterministic start q for one assignment (None if the robots do not fit an interval):
+    0 = spread over each interval, 1 = bunched at its middle, >= 2 = golden-ratio spaced."""
     s = np.zeros(len(sl.faces))
+    pairs = set(sl.pairs)  # a run of neighbours = the robots in one free interval
     i = 0
     while i < len(sl.faces):
         k = 1
-        while i + k < len(sl.faces) and sl.faces[i + k] == sl.faces[i]:
+        while i + k < len(sl.faces) and (i + k - 1, i + k) in pairs:
             k += 1
         span = sl.hi[i] - sl.lo[i] - (k - 1) * sl.spacing_m
         if span < 0.0:
@@ -546,6 +580,53 @@ def _allowed_faces(obj: ConvexObject, demand: PushDemand) -> tuple[int, ...]:
                  if obj.face(k).normal[0] * ex + obj.face(k).normal[1] * ey >= -1e-9)
 
 
+Stretch = tuple[int, float, float]  # (face, s_lo_m, s_hi_m): a blocked part of a face
+
+
+def _check_blocked(obj: ConvexObject, blocked: Sequence[Stretch]) -> tuple[Stretch, ...]:
+    out = []
+    for j, b in enumerate(blocked):
+        ok = (len(b) == 3 and isinstance(b[0], (int, np.integer)) and not isinstance(b[0], bool)
+              and 0 <= b[0] < obj.n_faces and all(math.isfinite(float(v)) for v in b[1:])
+              and float(b[1]) <= float(b[2]))
+        if not ok:
+            raise ValueError(f"blocked[{j}]: expected (face in 0..{obj.n_faces - 1}, s_lo_m, "
+                             f"s_hi_m) with finite s_lo_m <= s_hi_m, got {b!r}")
+        out.append((int(b[0]), float(b[1]), float(b[2])))
+    return tuple(out)
+
+
+def free_intervals(obj: ConvexObject, face: int, params: SetpointParams,
+                   blocked: Sequence[Stretch] = ()) -> list[tuple[float, float]]:
+    """Where plate centres may go on ``face`` [m along it]: [m, L - m] minus the open
+    intervals (s_lo - e, s_hi + e) of its blocked stretches, e = ``blocked_margin_m`` (less
+    1 nm, so rounding never loses the place exactly one spacing off a body); closed
+    intervals, in order along the face.
+
+    >>> box = ConvexObject.rectangle(0.6, 3.0)
+    >>> [(round(a, 4), round(b, 4)) for a, b in free_intervals(box, 3, SetpointParams(),
+    ...                                                        [(3, 1.25, 1.75)])]
+    [(0.225, 0.9515), (2.0485, 2.775)]
+    """
+    e = params.blocked_margin_m - 1e-9  # 1 nm of slack: a neighbour one spacing off stays
+    free = [(params.margin_m, obj.face(face).length_m - params.margin_m)]
+    for f, s_lo, s_hi in blocked:
+        if f != face:
+            continue
+        cut_lo, cut_hi = s_lo - e, s_hi + e
+        nxt = []
+        for a, b in free:
+            if cut_hi <= a or cut_lo >= b:  # open cut: an end exactly at the edge leaves it
+                nxt.append((a, b))
+                continue
+            if a <= cut_lo:
+                nxt.append((a, cut_lo))
+            if cut_hi <= b:
+                nxt.append((cut_hi, b))
+        free = nxt
+    return [(a, b) for a, b in free if a <= b]
+
+
 def _build_plan(obj: ConvexObject, ids: tuple[int, ...], sol: _Solution,
                 params: SetpointParams) -> SetpointPlan:
     sl, s, ev = sol.sl, sol.s, sol.lps
@@ -567,9 +648,12 @@ def _build_plan(obj: ConvexObject, ids: tuple[int, ...], sol: _Solution,
 
 def plan_setpoints(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[float],
                    params: SetpointParams | None = None,
-                   robots: Sequence[int] | None = None) -> SetpointPlan:
+                   robots: Sequence[int] | None = None,
+                   blocked: Sequence[Stretch] = ()) -> SetpointPlan:
     """Solve (P) (module docstring) for the robots ``robots`` (ids into ``traction_n`` [N],
     default all); the plan lists them in that order, which is also the order along a face.
+    ``blocked``: (face, s_lo_m, s_hi_m) stretches no plate may come near (the module
+    docstring's blocked stretches; :func:`blocked_by`).
 
     Two robots behind the paper's 1.6 m face, 98 N asked of 2 x 82.4 N of traction: the
     plates go to the corner margins (0.225 m in), 38.4 N m either way, robot 0 at +y:
@@ -580,8 +664,17 @@ def plan_setpoints(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[f
     ([0.575, -0.575], 38.4)
     >>> (p.c_d.round(3) + 0.0).tolist()
     [-0.604, 0.0, 0.0, 0.575, 0.0, 0.0]
+
+    A third robot's body left at the +y corner (:func:`blocked_by`: its width about s =
+    0.225 m) keeps robot 0 one spacing off it, 0.028 m short of the centre: 60 N x 0.028 m
+    of clockwise authority is all there is:
+
+    >>> q = plan_setpoints(box, PushDemand(60.0), [82.4, 82.4], blocked=[(3, 0.0, 0.4735)])
+    >>> [round(c.s_m, 3) for c in q.contacts], round(q.torque_authority_nm, 2)
+    ([0.772, 1.319], 1.68)
     """
     params = SetpointParams() if params is None else params
+    blocked = _check_blocked(obj, blocked)
     ids = tuple(range(len(traction_n))) if robots is None else tuple(robots)
     if not ids or len(set(ids)) != len(ids) or not all(0 <= i < len(traction_n) for i in ids):
         raise ValueError(f"robots: expected distinct ids in 0..{len(traction_n) - 1}, got {ids!r}")
@@ -599,19 +692,26 @@ def plan_setpoints(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[f
 
     def tol(best: float) -> float:  # relative to the best authority, floored near t* = 0
         return params.tie_tol * max(abs(best), 0.01 * t0)
+    segments = [(f, a, b) for f in allowed for a, b in free_intervals(obj, f, params, blocked)]
     cands: list[tuple[float, _Slots]] = []
-    for faces in itertools.combinations_with_replacement(allowed, len(ids)):
-        sl = _slots(obj, demand, faces, fmax, params)
+    for segs in itertools.combinations_with_replacement(segments, len(ids)):
+        sl = _slots(obj, demand, segs, fmax, params)
         if _start(sl, 0) is None:
             continue
         ub = _upper_bound(sl)
         if ub is not None:
             cands.append((ub, sl))
     if not cands:
+        shut = [f for f in allowed if not free_intervals(obj, f, params, blocked)
+                and free_intervals(obj, f, params)]
         raise InfeasiblePushError(
             f"no placement of {len(ids)} robots on faces {list(allowed)} gives {demand.force_n:.1f} N "
             f"along {demand.direction_rad:.3f} rad (the faces' directions, or their room for "
-            f"robots {params.spacing_m:.3f} m apart and {params.margin_m:.3f} m from corners)")
+            f"robots {params.spacing_m:.3f} m apart and {params.margin_m:.3f} m from corners"
+            + (f", {params.blocked_margin_m:.3f} m from blocked stretches" if blocked else "")
+            + ")" + "".join(f"; face {f} is blocked along its whole length ("
+                            + ", ".join(f"{lo:.3f}-{hi:.3f} m" for g, lo, hi in blocked if g == f)
+                            + ")" for f in shut))
     cands.sort(key=lambda c: -c[0])
     best_t = -math.inf
     sols: list[_Solution] = []
@@ -654,8 +754,10 @@ def plan_setpoints(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[f
 
 
 def replan(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[float],
-           surviving: Sequence[int], params: SetpointParams | None = None) -> SetpointPlan:
-    """Re-solve (P) for the robots still in the formation (a robot lost or added).
+           surviving: Sequence[int], params: SetpointParams | None = None,
+           blocked: Sequence[Stretch] = ()) -> SetpointPlan:
+    """Re-solve (P) for the robots still in the formation (a robot lost or added), kept
+    clear of the ``blocked`` stretches (the lost robots' bodies, :func:`blocked_by`).
 
     >>> box = ConvexObject.rectangle(0.6, 1.6, pushable=(3,))
     >>> p = replan(box, PushDemand(60.0), [82.4, 82.4, 82.4], surviving=[0, 2])
@@ -664,7 +766,49 @@ def replan(obj: ConvexObject, demand: PushDemand, traction_n: Sequence[float],
     """
     if not surviving:
         raise InfeasiblePushError("no robots left to push with")
-    return plan_setpoints(obj, demand, traction_n, params, robots=surviving)
+    return plan_setpoints(obj, demand, traction_n, params, robots=surviving, blocked=blocked)
+
+
+def blocked_by(obj: ConvexObject, poses_obj: Sequence[Sequence[float]], robot_width_m: float,
+               standoff_m: float, within_m: float = 0.05) -> tuple[Stretch, ...]:
+    """The stretches robots standing at ``poses_obj`` ((x, y, heading) in {O} [m, rad]; a lost
+    robot's last estimate) block. A robot counts as on face k when its plate's front, c +
+    standoff u (u = (cos h, sin h)), is within ``within_m`` of the face. Its body, a
+    rectangle ``robot_width_m`` wide reaching ``standoff_m`` ahead of (and, conservatively,
+    behind) its centre c, covers s_c -+ a along the face: s_c = (c - v_k) . t_k, a =
+    (w/2) |u . n_k| + standoff |u . t_k|, clipped to [0, L_k].
+
+    A robot square on the paper box's rear face, 0.4 m along it:
+
+    >>> box = ConvexObject.rectangle(0.6, 1.6)
+    >>> [(f, round(a, 4), round(b, 4)) for f, a, b in blocked_by(box, [(-0.604, 0.4, 0.0)], 0.497, 0.304)]
+    [(3, 0.1515, 0.6485)]
+    >>> blocked_by(box, [(-0.704, 0.4, 0.0)], 0.497, 0.304)   # 10 cm back: not on the face
+    ()
+    """
+    for name, val in (("robot_width_m", robot_width_m), ("standoff_m", standoff_m),
+                      ("within_m", within_m)):
+        if not (math.isfinite(val) and val >= 0.0):
+            raise ValueError(f"{name}: expected a finite value >= 0, got {val!r}")
+    out: list[Stretch] = []
+    for j, pose in enumerate(poses_obj):
+        if len(pose) != 3 or not all(math.isfinite(float(v)) for v in pose):
+            raise ValueError(f"poses_obj[{j}]: expected finite (x_m, y_m, heading_rad), got {pose!r}")
+        cx, cy, h = (float(v) for v in pose)
+        ux, uy = math.cos(h), math.sin(h)
+        fx, fy = cx + standoff_m * ux, cy + standoff_m * uy
+        for k in range(obj.n_faces):
+            fc = obj.face(k)
+            (vx, vy), (tx, ty), (nx, ny) = fc.start_m, fc.tangent, fc.normal
+            along = min(max((fx - vx) * tx + (fy - vy) * ty, 0.0), fc.length_m)
+            if math.hypot(fx - vx - along * tx, fy - vy - along * ty) > within_m:
+                continue
+            s_c = (cx - vx) * tx + (cy - vy) * ty
+            a = 0.5 * robot_width_m * abs(ux * nx + uy * ny) + standoff_m * abs(ux * tx + uy * ty)
+            lo, hi = max(s_c - a, 0.0), min(s_c + a, fc.length_m)
+            if lo <= hi:
+                out.append((k, lo, hi))
+    return tuple(out)
 
 
 def torque_authority(obj: ConvexObject, demand: PushDemand, contacts: Sequence[tuple[int, float]],
@@ -676,7 +820,8 @@ def torque_authority(obj: ConvexObject, demand: PushDemand, contacts: Sequence[t
     >>> [round(t, 2) for t in torque_authority(box, PushDemand(60.0), [(3, 0.2), (3, 1.4)], [82.4, 82.4])]
     [36.0, 36.0]
     """
-    sl = _slots(obj, demand, [f for f, _ in contacts], traction_n, SetpointParams())
+    params = SetpointParams()
+    sl = _slots(obj, demand, _whole_faces(obj, [f for f, _ in contacts], params), traction_n, params)
     ev = _authority(sl, np.array([s for _, s in contacts], dtype=float))
     if ev is None:
         raise InfeasiblePushError(f"these contacts cannot give {demand.force_n:.1f} N along "

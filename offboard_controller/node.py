@@ -35,6 +35,7 @@ import numpy as np
 from control.architecture import ArchitectureState, architecture_tick, robots_in_object_frame
 from control.cluster import SingularConfigurationError
 from control.formation import spread_gains
+from control.geometry import to_frame
 from control.hybrid import HybridState
 from control.progress import StallDetector, StallParams
 from control.robot_level import (
@@ -60,9 +61,9 @@ from testbed.messages import (
     WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
-from testbed.placement import formation_for, formation_of, replanned_contacts
+from testbed.placement import formation_for, formation_of, object_com_m, replanned_contacts
 from testbed.scenario import Scenario, build_path
-from testbed.shapes import BODY_NAMES, object_masses, object_pose
+from testbed.shapes import BODY_NAMES, compose_pose, object_masses, object_pose
 
 
 def vec(a: Any) -> tuple[float, ...]:
@@ -109,6 +110,8 @@ class ControllerNode(Node):
         # the object's bodies (a hinged one has two; their mass centre is steered), then robots
         self.masses = object_masses(sc.object_spec)
         self.parts = list(BODY_NAMES[:len(self.masses)])
+        cx, cy = object_com_m(sc)
+        self.com_to_origin = (-cx, -cy, 0.0)  # {O}'s origin seen from the mass centre
         self.bodies = [*self.parts, *[f"robot_{i}" for i in sc.robot_ids]]
         self.marine: Any = None  # boats: their model and thrusters (offboard_controller.marine)
         if sc.plant.kind == "marine":
@@ -365,21 +368,31 @@ class ControllerNode(Node):
 
     def _replan(self, now_ns: int) -> list[Out]:
         """Robots lost for ``replan_after_s`` leave the formation for good and the others
-        re-plan (:func:`testbed.placement.replanned_contacts`): N >= 3 on optimised
-        contacts, gains given as six (spread again), no task state machine (its re-plan
-        would send the survivors to contacts a lost robot may block: control.setpoints
-        knows no blocked stretch of a face yet). Until then, and where it cannot, the loss
+        re-plan (:func:`testbed.placement.replanned_contacts`, clear of the stretches of
+        the faces the lost robots' bodies block): N >= 3 on optimised or scattered
+        contacts, gains given as six (spread again). With the task state machine the
+        mission starts over for the survivors (those at the face back off and approach
+        their new contacts, round the bodies). Until then, and where it cannot, the loss
         holds the push. A ``formation`` run event says what was planned."""
         after_ns = self.cfg.replan_after_s * 1e9
         gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
                 and now_ns - self.lost_at.get(f"robot_{i}", now_ns) >= after_ns]
         survivors = [i for i in self.active if i not in gone]
-        if (not gone or len(survivors) < 2 or self.sc.placement.mode != "optimised"
-                or len(self.hybrid6.selection) != 6 or self.task is not None):
+        if (not gone or len(survivors) < 2 or len(self.hybrid6.selection) != 6
+                or self.sc.placement.mode not in ("optimised", "scattered")):
             return []
         k = keys.events(self.run, self.name)
+        box = object_pose([self.est[p].pose(now_ns) for p in self.parts], self.masses)
+        o_world = compose_pose(box, self.com_to_origin)  # {O}, the plan's frame
+        out_ids = sorted({*gone, *(int(p.removeprefix("robot_")) for p in self.dropped)})
+        bodies = [self.est[f"robot_{i}"].pose(now_ns) for i in out_ids]  # still tracked
+        # the bodies block contacts only if the survivors must drive back to new ones (the
+        # task: the object stands still meanwhile); pushing on, the object leaves them behind
+        # and sliding the survivors round a body's stretch would only cost the push
+        lost_obj = [to_frame(*b, frame=o_world) for b in bodies] if self.task is not None else []
         try:
-            fm = formation_of(self.sc, replanned_contacts(self.sc, survivors))
+            planned = replanned_contacts(self.sc, survivors, lost_obj)
+            fm = formation_of(self.sc, planned)
         except (InfeasiblePushError, ConfigError) as exc:
             self.dropped.update(f"robot_{i}" for i in gone)  # no plan: stop for good instead
             self.stall_reason, self.stall_retry_ns = f"no formation without them: {exc}", None
@@ -389,6 +402,9 @@ class ControllerNode(Node):
         self.cfg = replace(self.cfg, hybrid=spread_gains(self.hybrid6, len(survivors)))
         self.zeros = (0.0,) * self.cluster.dof
         self.state = ArchitectureState(progress_m=getattr(self.state, "progress_m", None))
+        if self.task is not None:
+            self.task = TaskRunner(self.sc, self.cfg.task, survivors, planned,
+                                   [(b[0], b[1]) for b in bodies])
         detail = (f"re-planned for {', '.join(f'robot_{i}' for i in survivors)} without "
                   f"{', '.join(f'robot_{i}' for i in gone)}")
         log.warning("controller: %s", detail)

@@ -24,11 +24,18 @@ from testbed.shapes import Pose, compose_pose
 class TaskRunner:
     """One mission's state machine (``state`` None until the first :meth:`step`)."""
 
-    def __init__(self, sc: Scenario, params: TaskConfig) -> None:
+    def __init__(self, sc: Scenario, params: TaskConfig, ids: Sequence[int] | None = None,
+                 contacts: Sequence[tuple[Pose, float]] | None = None,
+                 obstacles_world: Sequence[tuple[float, float]] = ()) -> None:
+        """``ids``/``contacts``: a re-planned mission's robots and their contacts
+        (:func:`testbed.placement.replanned_contacts`); ``obstacles_world``: where robots
+        left out of it stand (a lost one's body), planned around."""
         self.p = params
-        self.ids = tuple(sc.robot_ids)
+        self.ids = tuple(sc.robot_ids if ids is None else ids)
+        planned = contact_poses(sc) if contacts is None else contacts
         self.mission = Mission(self.ids, push_problem(sc).obj.vertices_m,
-                               tuple(pose for pose, _ in contact_poses(sc)))
+                               tuple(pose for pose, _ in planned))
+        self.obstacles = tuple(obstacles_world)
         cx, cy = object_com_m(sc)
         self._to_origin = (-cx, -cy, 0.0)  # {O}'s origin seen from the mass centre
         self.state: TaskState | None = None
@@ -46,7 +53,7 @@ class TaskRunner:
                          path_done)
         events: list[str] = []
         if self.state is None:
-            self.state = task_start(self.mission, inp, self.p)
+            self.state = task_start(self.mission, inp, self.p, self.obstacles)
             events.append(f"START -> {self.state.phase}: {self.state.transition_reason}")
         self.state, out = task_step(self.state, inp, self.p)
         return out, events + list(out.events)

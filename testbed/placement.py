@@ -37,6 +37,7 @@ from control.setpoints import (
     PushDemand,
     SetpointParams,
     SetpointPlan,
+    blocked_by,
     demand_for_path,
     plan_setpoints,
     replan,
@@ -183,14 +184,22 @@ def boat_offsets(cfg: MarineConfig, n: int) -> list[Pose]:
     return [(x_co + b.xg_m, (i - (n - 1) / 2) * cfg.boat_spacing_m, 0.0) for i in range(n)]
 
 
-def replanned_contacts(sc: Scenario, robots: Sequence[int]) -> list[tuple[Pose, float]]:
+def replanned_contacts(sc: Scenario, robots: Sequence[int],
+                       lost_poses_obj: Sequence[Pose] = ()) -> list[tuple[Pose, float]]:
     """:func:`contact_poses` of the plan :func:`control.setpoints.replan` gives the robots
-    ``robots`` (ids, in order): the start's problem for a robot set that lost (or got
-    back) members. A torque demand beyond their reach takes the best plan; no plan at all
-    raises :class:`control.setpoints.InfeasiblePushError`."""
+    ``robots`` (ids, in order): the start's problem for a robot set that lost members,
+    kept clear of the stretches of the faces the lost robots' bodies block
+    (:func:`control.setpoints.blocked_by` of their last poses in {O}, with their width and
+    plate standoff: a body whose plate front is within two approach radii of a face, the
+    room the task's approach keeps from an obstacle, :func:`control.task.task_start`). A torque
+    demand beyond their reach takes the best plan; no plan at all raises
+    :class:`control.setpoints.InfeasiblePushError`."""
     pp = push_problem(sc)
+    blocked = blocked_by(pp.obj, lost_poses_obj, sc.robot.width_m, standoff_m(sc.robot),
+                         within_m=2.0 * sc.controller.task.approach.robot_radius_m)
     try:
-        plan = replan(pp.obj, pp.demand, pp.traction_n, [i - 1 for i in robots], pp.params)
+        plan = replan(pp.obj, pp.demand, pp.traction_n, [i - 1 for i in robots], pp.params,
+                      blocked=blocked)
     except InfeasiblePushError as exc:
         if exc.best_plan is None:
             raise

@@ -67,3 +67,23 @@ def test_scattered_robots_approach_engage_push_and_park(tmp_path) -> None:
     assert [p for p, _ in lg.phases] == names
     fig = fig_time([lg], sc)
     assert len(fig.axes[0].patches) == 4  # every phase but the push itself is shaded
+
+
+def test_with_the_task_a_lost_robot_s_survivors_start_over_round_its_body(tmp_path) -> None:
+    """The re-plan keeps the survivors' new contacts clear of the lost robot's body
+    (control.setpoints blocked stretches) and the task starts over for them: it does not
+    fail on the body ("contact pose is ... from an obstacle")."""
+    from testbed.mcaplog import read_messages
+    from testbed.messages import RunEvent
+
+    sc, pose = for_trial(load_scenario("deploy/scenarios/four_lose_one.toml",
+                                       ["controller.task.enabled=true", "run.duration_s=40.0"]), 1)
+    o = run_sim_trial(sc, pose, tmp_path / "t.mcap")
+    with open(o.mcap, "rb") as f:
+        ev = [(m.kind, m.detail) for _, m in read_messages(f) if isinstance(m, RunEvent)]
+    starts = [d for k, d in ev if k == "task" and d.startswith("START ->")]
+    assert ("formation", "re-planned for robot_1, robot_3, robot_4 without robot_2") in ev
+    assert starts == ["START -> APPROACH: mission start: 4 robots, order robot_3, robot_4, "
+                      "robot_2, robot_1", starts[1]] and starts[1].startswith(
+                          "START -> APPROACH: mission start: 3 robots")
+    assert not any("FAILED" in d for _, d in ev) and o.ended == "timeout"
