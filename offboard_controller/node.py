@@ -61,9 +61,9 @@ from testbed.messages import (
     WrenchCommand,
 )
 from testbed.node import Node, Out, Timer, log, period_ns
-from testbed.placement import formation_for, formation_of, object_com_m, replanned_contacts
+from testbed.placement import formation_for, formation_of, origin_pose, replanned_contacts
 from testbed.scenario import Scenario, build_path
-from testbed.shapes import BODY_NAMES, compose_pose, object_masses, object_pose
+from testbed.shapes import BODY_NAMES, object_masses, object_pose
 
 
 def vec(a: Any) -> tuple[float, ...]:
@@ -110,8 +110,6 @@ class ControllerNode(Node):
         # the object's bodies (a hinged one has two; their mass centre is steered), then robots
         self.masses = object_masses(sc.object_spec)
         self.parts = list(BODY_NAMES[:len(self.masses)])
-        cx, cy = object_com_m(sc)
-        self.com_to_origin = (-cx, -cy, 0.0)  # {O}'s origin seen from the mass centre
         self.bodies = [*self.parts, *[f"robot_{i}" for i in sc.robot_ids]]
         self.marine: Any = None  # boats: their model and thrusters (offboard_controller.marine)
         if sc.plant.kind == "marine":
@@ -263,6 +261,16 @@ class ControllerNode(Node):
         ev = RunEvent(now_ns, self.next_seq(k), "hold" if reason else "resume", reason or "")
         return [(k, ev)]
 
+    def _object_velocity(self, now_ns: int) -> tuple[float, float, float]:
+        """The object's (vx, vy, omega), mass-weighted over its bodies like its pose
+        (:func:`testbed.shapes.object_pose`; one body: its own estimate)."""
+        if len(self.parts) == 1:
+            return self.est[self.parts[0]].velocity(now_ns)
+        vs = [self.est[p].velocity(now_ns) for p in self.parts]
+        total = sum(self.masses)
+        vx, vy, w = (sum(m * v[k] for m, v in zip(self.masses, vs)) / total for k in range(3))
+        return vx, vy, w
+
     def _done(self) -> bool:
         """What the status reports as ``path_done``: the path law's end, and with the task
         the formation parked clear of the object (the launcher ends the trial on it)."""
@@ -376,15 +384,19 @@ class ControllerNode(Node):
         holds the push. A ``formation`` run event says what was planned."""
         after_ns = self.cfg.replan_after_s * 1e9
         gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
+                and f"robot_{i}" not in self.dropped  # (a failed re-plan is not retried)
                 and now_ns - self.lost_at.get(f"robot_{i}", now_ns) >= after_ns]
         survivors = [i for i in self.active if i not in gone]
         if (not gone or len(survivors) < 2 or len(self.hybrid6.selection) != 6
                 or self.sc.placement.mode not in ("optimised", "scattered")):
             return []
+        out_ids = sorted({*gone, *(int(p.removeprefix("robot_")) for p in self.dropped)})
+        needed = [*self.parts, *(f"robot_{i}" for i in out_ids)]
+        if "tracker" in self.dead_peers or not all(self.est[b].ready() for b in needed):
+            return []  # where the bodies are is not known yet: the loss holds until it is
         k = keys.events(self.run, self.name)
         box = object_pose([self.est[p].pose(now_ns) for p in self.parts], self.masses)
-        o_world = compose_pose(box, self.com_to_origin)  # {O}, the plan's frame
-        out_ids = sorted({*gone, *(int(p.removeprefix("robot_")) for p in self.dropped)})
+        o_world = origin_pose(self.sc, box)  # {O}, the plan's frame
         bodies = [self.est[f"robot_{i}"].pose(now_ns) for i in out_ids]  # still tracked
         # the bodies block contacts only if the survivors must drive back to new ones (the
         # task: the object stands still meanwhile); pushing on, the object leaves them behind
@@ -394,7 +406,9 @@ class ControllerNode(Node):
             planned = replanned_contacts(self.sc, survivors, lost_obj)
             fm = formation_of(self.sc, planned)
         except (InfeasiblePushError, ConfigError) as exc:
-            self.dropped.update(f"robot_{i}" for i in gone)  # no plan: stop for good instead
+            # no plan: stop for good instead (held; the law does not run again)
+            self.active = survivors
+            self.dropped.update(f"robot_{i}" for i in gone)
             self.stall_reason, self.stall_retry_ns = f"no formation without them: {exc}", None
             return [(k, RunEvent(now_ns, self.next_seq(k), "formation", self.stall_reason))]
         self.active, self.formation, self.cluster = survivors, fm, fm.cluster()
@@ -430,8 +444,9 @@ class ControllerNode(Node):
             if self.stall_retry_ns is None or now_ns < self.stall_retry_ns:
                 return self._hold(now_ns, self.stall_reason, ages)
             self.stall_reason, self.stall_retry_ns = None, None  # back-off over: push again
-        fuse_contact_heading(self.est["box"], [self.est[f"robot_{i}"] for i in self.active],
-                             [self.forces[i].force_n for i in self.active], now_ns)
+        if self.sc.placement.mode == "paper":  # two robots on one face, robot 1 on the left
+            fuse_contact_heading(self.est["box"], [self.est[f"robot_{i}"] for i in self.active],
+                                 [self.forces[i].force_n for i in self.active], now_ns)
         box = object_pose([self.est[p].pose(now_ns) for p in self.parts], self.masses)
         robots = [self.est[f"robot_{i}"].pose(now_ns) for i in self.active]
         events: list[Out] = []
@@ -465,7 +480,7 @@ class ControllerNode(Node):
         try:
             # the controller's table is the laws' parameters (ControllerConfig extends them)
             self.state, out = architecture_tick(self.cluster, self.path, self.cfg, self.state,
-                                                box, self.est["box"].velocity(now_ns), robots,
+                                                box, self._object_velocity(now_ns), robots,
                                                 forces, 1.0 / self.cfg.rate_hz, self.formation,
                                                 scale)
         except SingularConfigurationError as exc:

@@ -16,9 +16,9 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 from control.task import Mission, TaskInputs, TaskOutput, TaskState, task_start, task_step
-from testbed.placement import contact_poses, object_com_m, push_problem
+from testbed.placement import contact_poses, origin_pose, push_problem
 from testbed.scenario import Scenario, TaskConfig
-from testbed.shapes import Pose, compose_pose
+from testbed.shapes import Pose
 
 
 class TaskRunner:
@@ -36,13 +36,12 @@ class TaskRunner:
         self.mission = Mission(self.ids, push_problem(sc).obj.vertices_m,
                                tuple(pose for pose, _ in planned))
         self.obstacles = tuple(obstacles_world)
-        cx, cy = object_com_m(sc)
-        self._to_origin = (-cx, -cy, 0.0)  # {O}'s origin seen from the mass centre
+        self.sc = sc
         self.state: TaskState | None = None
 
     def object_world(self, com_world: Pose) -> Pose:
         """{O}'s pose in the world from the object's estimated mass-centre pose."""
-        return compose_pose(com_world, self._to_origin)
+        return origin_pose(self.sc, com_world)
 
     def step(self, now_s: float, com_world: Pose, robots_world: Sequence[Pose],
              forces_n: Sequence[float], alive: Sequence[bool],

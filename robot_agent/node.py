@@ -229,7 +229,7 @@ class BoatAgentNode(RobotAgentNode):
     def on_timer(self, name: str, now_ns: int) -> list[Out]:
         if name == "thrust":
             wrench = (0.0, 0.0, 0.0) if self._stale(now_ns) else self.wrench
-            k = keys.wheels(self.run, self.id)
+            k = self._wheels_key
             return [(k, WrenchCommand(now_ns, self.next_seq(k), self.id, *wrench))]
         return super().on_timer(name, now_ns)
 

@@ -31,7 +31,7 @@ import numpy as np
 
 from control.architecture import robots_in_object_frame
 from control.cluster import SingularConfigurationError
-from control.formation import push_frame
+from control.formation import Formation, push_frame
 from testbed.mcaplog import read_messages
 from testbed.messages import RunEvent, TruthState
 from testbed.scenario import Scenario, build_path
@@ -131,10 +131,8 @@ class OnlineMetrics:
         self._path = build_path(sc.path)
         # the controller's formation (testbed.placement): its cluster gives d and y_c, in its
         # push frame; the paper's two robots: TwoRobotCluster's numbers exactly
-        from testbed.placement import formation_for
-
-        self._formation = formation_for(sc)
-        self._cluster = self._formation.cluster()
+        self._formation = metrics_formation(sc)
+        self._cluster = self._formation.cluster() if self._formation is not None else None
         self._names = [f"robot_{i}" for i in sc.robot_ids]
         self._masses = object_masses(sc.object_spec)  # the object: its bodies' mass centre
         self._parts = BODY_NAMES[:len(self._masses)]
@@ -155,6 +153,11 @@ class OnlineMetrics:
         # windowed on the last truth's progress: a closed loop's end is not its start
         proj = self._path.project_near(pose[0], pose[1], self._s_prev)
         self._s_prev = proj.s_m
+        if self._cluster is None:  # no cluster to measure: the object's path metrics only
+            self._rows.append(((ts.stamp_ns - self._t0) * 1e-9, proj.e_ct_m, math.nan,
+                               math.nan, proj.s_m, *pose))
+            return
+        assert self._formation is not None
         try:
             c = self._cluster.forward(robots_in_object_frame(
                 [(by[n].x_m, by[n].y_m, by[n].heading_rad) for n in self._names],
@@ -186,13 +189,28 @@ def series_from_truth(truths: list[TruthState], sc: Scenario) -> Series:
     return acc.series()
 
 
-def d_setpoint(sc: Scenario) -> float:
-    """The cluster size d's set point [m]: the formation's (testbed.placement.formation_for),
-    ``controller.c_d[3]`` for the paper's two robots."""
+def metrics_formation(sc: Scenario) -> Formation | None:
+    """The formation whose d and y_c the metrics measure: the built-in controller's
+    (testbed.placement.formation_for); None where it has none (one robot, a start it
+    cannot make a formation of: a scenario for a controller of the user's own)."""
+    from testbed.config import ConfigError
     from testbed.placement import formation_for
 
-    fc_d = formation_for(sc).c_d
-    return sc.controller.c_d[3] if fc_d is None else fc_d[3]
+    if sc.robots < 2:
+        return None
+    try:
+        return formation_for(sc)
+    except (ConfigError, ValueError):
+        return None
+
+
+def d_setpoint(sc: Scenario) -> float:
+    """The cluster size d's set point [m]: the formation's, ``controller.c_d[3]`` for the
+    paper's two robots; nan without a formation."""
+    fm = metrics_formation(sc)
+    if fm is None:
+        return math.nan
+    return sc.controller.c_d[3] if fm.c_d is None else fm.c_d[3]
 
 
 def metrics(s: Series, sc: Scenario, reach_band_m: float = 0.05,

@@ -280,7 +280,8 @@ def merge_tables(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
 
 
 def _toml_key(k: str) -> str:
-    return k if k and all(ch.isalnum() or ch in "_-" for ch in k) and k.isascii() else json.dumps(k)
+    return (k if k and all(ch.isalnum() or ch in "_-" for ch in k) and k.isascii()
+            else json.dumps(k, ensure_ascii=False))
 
 
 def toml_value(v: Any) -> str:
@@ -296,13 +297,14 @@ def toml_value(v: Any) -> str:
         return "nan" if v != v else ("inf" if v == math.inf else "-inf" if v == -math.inf
                                      else repr(v))
     if isinstance(v, (int, str)):
-        return json.dumps(v)
+        return json.dumps(v, ensure_ascii=False)  # (JSON's \\ud83d surrogates are not TOML)
     if isinstance(v, (list, tuple)):
         return "[" + ", ".join(toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
         return ("{ " + ", ".join(f"{_toml_key(k)} = {toml_value(x)}" for k, x in v.items())
                 + " }") if v else "{}"
-    raise TypeError(f"not a TOML value: {v!r}")
+    raise ConfigError(f"a merged scenario holds {type(v).__name__} {v!r}, which the stored "
+                      "document cannot carry; expected numbers, strings, booleans, arrays, tables")
 
 
 def toml_document(data: dict[str, Any], header: str = "") -> str:

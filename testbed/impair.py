@@ -143,6 +143,10 @@ class Link:
         self.hook = hook
         self._z = 0.0  # AR(1) state of the jitter copula
         self._lost_last = False  # correlated Bernoulli state
+        self._ge_bad = False  # Gilbert-Elliott state
+        self._busy_until_ns = 0
+        self._queue: deque[int] = deque()  # transmit-finish times of queued messages
+        self._last_deliver_ns = 0
 
     @property
     def profile(self) -> LinkProfile:
@@ -150,12 +154,9 @@ class Link:
 
     @profile.setter
     def profile(self, p: LinkProfile) -> None:
-        # whether it is ideal, decided once per (live) change, not per message
+        # whether it is ideal, decided once per (live) change, not per message; a change
+        # keeps the link's state (in-flight order, queue, burst state)
         self._profile, self._ideal = p, p == IDEAL
-        self._ge_bad = False  # Gilbert-Elliott state
-        self._busy_until_ns = 0
-        self._queue: deque[int] = deque()  # transmit-finish times of queued messages
-        self._last_deliver_ns = 0
 
     # -- the pieces -----------------------------------------------------
     def _jitter_s(self) -> float:

@@ -83,7 +83,8 @@ class TruthState:
 
     stamp_ns: int = field(metadata=STAMP)
     seq: int = field(metadata=COUNT)
-    bodies: tuple[BodyState, ...] = field(metadata=_range(max_len=64))  # the marine world has ~21
+    # every robot and the object's two parts; the marine world has ~21
+    bodies: tuple[BodyState, ...] = field(metadata=_range(max_len=MAX_ROBOTS + 2))
 
 
 @dataclass(frozen=True, slots=True)
@@ -405,7 +406,7 @@ MAX_BYTES: dict[str, int] = {
     "tb.WheelCommand": 256,
     "tb.WheelTorqueCommand": 256,
     "tb.WrenchCommand": 256,
-    "tb.ControllerStatus": 4 * KiB,
+    "tb.ControllerStatus": 32 * KiB,  # 7 cluster vectors of 3 x 64 robots: ~13.6 kB
     "tb.Heartbeat": 256,
     "tb.LinkStats": 512,
     "tb.LinkDecision": 512,

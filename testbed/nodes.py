@@ -120,6 +120,10 @@ def check_builtin_controller(sc: Scenario) -> None:
     if sc.controller.kind == "dynamic" and not paper:
         raise ConfigError("controller.kind: the dynamic controller drives the paper's two "
                           "robots behind the [box]; expected \"kinematic\" here")
+    if sc.plant.kind == "ground":  # the formation it will push in, planned now (cached)
+        from testbed.placement import formation_for
+
+        formation_for(sc)
     if sc.controller.contact.enabled and not paper:
         raise ConfigError("controller.contact.enabled: contact recovery knows the paper's "
                           "rear-face slots only; expected false here")

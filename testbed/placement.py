@@ -221,6 +221,13 @@ def object_com_m(sc: Scenario) -> tuple[float, float]:
     return x, y
 
 
+def origin_pose(sc: Scenario, com_world: Pose) -> Pose:
+    """{O}'s pose in the world from the object's mass-centre pose (what the controller
+    estimates; :func:`object_com_m`, at hinge angle 0)."""
+    cx, cy = object_com_m(sc)
+    return compose_pose(com_world, (-cx, -cy, 0.0))
+
+
 def _formation(sc: Scenario, local: list[Pose], normals: list[float]) -> Formation:
     direction = sc.placement.direction_rad
     cx, cy = object_com_m(sc)

@@ -428,7 +428,7 @@ def object_pose(poses: Sequence[Pose], masses: Sequence[float]) -> Pose:
     y = math.fsum(m * p[1] for p, m in zip(poses, masses)) / total
     h0 = poses[0][2]
     turn = math.fsum(m * math.remainder(p[2] - h0, math.tau) for p, m in zip(poses, masses))
-    return x, y, h0 + turn / total
+    return x, y, math.remainder(h0 + turn / total, math.tau)  # wrapped, as every angle
 
 
 def object_masses(spec: ObjectSpec) -> tuple[float, ...]:

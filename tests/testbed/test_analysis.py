@@ -111,3 +111,21 @@ def test_table_rows_fit_the_header_and_rms_has_no_sign():
     assert col["deaths"] == "robot_2" and col["end"] == "timeout; held: stalled"
     assert rows[0][2] == "0.21" and rows[0][1] == "-0.17"  # the paper's row
     assert dict(zip(TABLE_HEADER, rows[2]))["deaths"] == "—"
+
+
+def test_metrics_of_a_start_the_built_in_controller_cannot_make_a_formation_of():
+    """A scenario for a controller of the user's own may start where the built-in one has
+    no formation (robots placed in the world frame, one robot): the metrics still run, the
+    object's path metrics with them, d and y_c nan."""
+    import math
+
+    from testbed.analysis import OnlineMetrics, d_setpoint
+    from testbed.scenario import load_scenario
+
+    world = ['placement.mode="explicit"', 'placement.frame="world"',
+             "robot_start=[{x_m = -1.0, y_m = 0.5}, {x_m = -1.0, y_m = -0.5}]"]
+    for ov in (world, ["robots=1", 'placement.mode="explicit"', "robot_start=[{x_m = -1.0}]"]):
+        sc = load_scenario("deploy/scenarios/paper.toml", ov)
+        acc = OnlineMetrics(sc)  # the built-in placement.formation_for refuses these
+        assert math.isnan(d_setpoint(sc))
+        assert acc.metrics().path_length_m == 12.0

@@ -72,10 +72,10 @@ REALISTIC_MAX = {
     "tb.HolonomicCommand": HolonomicCommand(T, BIG, 64, F, F),
     "tb.WheelCommand": WheelCommand(T, BIG, 64, F, F),
     "tb.WheelTorqueCommand": WheelTorqueCommand(T, BIG, 64, F, F),
-    "tb.ControllerStatus": ControllerStatus(
-        T, BIG, F, F, F, F, False, *([(F,) * 6] * 7), (F, F, F), True,
+    "tb.ControllerStatus": ControllerStatus(  # 64 robots: 192-entry cluster vectors
+        T, BIG, F, F, F, F, False, *([(F,) * 192] * 7), (F, F, F), True,
         "stale: box,robot_1,robot_2,robot_3,robot_4,force_1,force_2,force_3,force_4" * 3,
-        (F,) * 16),
+        (F,) * 130),
     "tb.Heartbeat": Heartbeat(T, BIG, "robot_10_onboard_computer"),
     "tb.LinkStats": LinkStats(T, BIG, "controller->robot_10", *([BIG] * 7), F),
     "tb.LinkDecision": _decisions(1)[0],

@@ -189,7 +189,7 @@ def test_json_schema_carries_the_ranges():
     assert tags["maxItems"] == 8 and "minItems" not in tags
     assert tags["items"]["prefixItems"][0]["maximum"] == 1e4
     body = json_schema(TruthState)["properties"]["bodies"]
-    assert body["maxItems"] == 64
+    assert body["maxItems"] == 66  # 64 robots and a hinged object's two parts
     assert body["items"]["properties"]["x_m"]["minimum"] == -1e4
     for cls in ALL_TYPES:  # sorted keys, so the MCAP schema records stay byte-stable
         props = json_schema(cls)["properties"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import pytest
 
-from testbed.impair import LinkProfile, LinkRule, LinksConfig, LinkTable
+from testbed.impair import Link, LinkProfile, LinkRule, LinksConfig, LinkTable
 
 PLATE = "tb/r/plant/robot/1/plate"
 ODOM = "tb/r/plant/robot/1/odom"
@@ -89,3 +89,19 @@ def test_wildcard_update_after_a_narrowed_one_covers_every_key() -> None:
     assert t.link("plant", "robot_1", PLATE) is t.link("plant", "robot_1", ODOM)
     assert t.link("plant", "robot_1", PLATE).profile.delay_s == 0.2
     assert t.link("plant", "robot_1", ODOM).profile.delay_s == 0.2
+
+
+def test_a_live_profile_change_keeps_the_link_s_state() -> None:
+    """A change of profile (an ImpairmentUpdate, a scheduled impair event) changes what
+    comes next, not what is under way: a FIFO link still delivers in order (the copy sent
+    after the change waits for the one sent before it) and its queue survives."""
+    lk = Link("a->b", LinkProfile(delay_s=0.5), 1)
+    (t1, _), = lk.submit(0, "k", b"1")
+    lk.profile = LinkProfile(delay_s=0.01)
+    (t2, _), = lk.submit(1_000_000, "k", b"2")
+    assert t1 == 500_000_000 and t2 >= t1  # not overtaken
+    q = Link("a->b", LinkProfile(rate_bps=8_000.0), 1)  # 1 ms per byte
+    first = q.submit(0, "k", b"x" * 100)[0][0]
+    q.profile = LinkProfile(rate_bps=8_000.0, delay_s=0.0)
+    second = q.submit(0, "k", b"y" * 100)[0][0]
+    assert second >= first + 100_000_000  # queued behind the first, as before the change

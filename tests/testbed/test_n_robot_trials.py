@@ -26,7 +26,7 @@ def test_n_robots_push_the_object_along_the_path(name: str, n: int) -> None:
 def test_one_of_four_robots_killed_mid_transport_the_three_re_plan_and_push_on() -> None:
     sc, pose = for_trial(load_scenario("deploy/scenarios/four_lose_one.toml"), 1)
     o = run_sim_trial(sc, pose, None, log=False)
-    assert o.deaths == ["robot_2"] or tuple(o.deaths) == ("robot_2",)
+    assert list(o.deaths) == ["robot_2"]
     assert (o.metrics.converged, o.ended) == (True, "end of path"), o.metrics
     st = o.last_status
     assert st is not None and len(st.c) == 9  # the formation of three
@@ -87,3 +87,20 @@ def test_with_the_task_a_lost_robot_s_survivors_start_over_round_its_body(tmp_pa
                       "robot_2, robot_1", starts[1]] and starts[1].startswith(
                           "START -> APPROACH: mission start: 3 robots")
     assert not any("FAILED" in d for _, d in ev) and o.ended == "timeout"
+
+
+def test_a_re_plan_that_cannot_push_holds_for_good_once(tmp_path) -> None:
+    """Two of four robots lost under a box the other two cannot move (mu_k m g above their
+    traction): one formation event says so, the push stays held, nothing is retried."""
+    from testbed.mcaplog import read_messages
+    from testbed.messages import RunEvent
+
+    kills = ('events=[{at_s = 30.0, action = "kill", node = "robot_2"}, '
+             '{at_s = 30.0, action = "kill", node = "robot_3"}]')
+    sc, pose = for_trial(load_scenario("deploy/scenarios/four_lose_one.toml",
+                                       ["box.mass_kg=60.0", kills, "run.duration_s=40.0"]), 1)
+    o = run_sim_trial(sc, pose, tmp_path / "t.mcap")
+    with open(o.mcap, "rb") as f:
+        ev = [m.detail for _, m in read_messages(f) if isinstance(m, RunEvent) and m.kind == "formation"]
+    assert len(ev) == 1 and ev[0].startswith("no formation without them:"), ev
+    assert o.events.held_at_end.startswith("no formation without them")
