@@ -365,7 +365,13 @@ class PathParams:
     unchanged), either law: (1a) yaw-rate damping ``k_omega`` [N m s/rad] about the
     path's own heading rate, and (2e) integral cross-track action ``ki_ct``
     [rad/(m s)], its share of theta_D bounded by ``ct_int_max_rad`` [rad] and
-    integrated only within ``ct_int_band_m`` [m] of the path.
+    integrated only within ``ct_int_band_m`` [m] of the path; (2f) sideslip compensation
+    ``k_beta`` [-], the fraction of the object's measured sideslip (at most
+    ``beta_max_rad``, faded in up to ``beta_speed_mps``) taken off theta_D, so that eq.
+    (2) steers the object's course instead of its heading; (2g) the crab angle the object's
+    sway drag needs on an arc, fed forward (``crab_mass_kg`` [kg] > 0: the mass the turn
+    accelerates, ``crab_y_v`` [N s/m] and ``crab_y_vv`` [N s^2/m^2] its sway drag), (2f)
+    then acting on the measured sideslip's departure from it.
     """
 
     # ranges (metadata, read by the scenario loader): a negative gain steers away from the path
@@ -385,6 +391,12 @@ class PathParams:
     ki_ct: float = field(default=0.0, metadata={"ge": 0.0})
     ct_int_max_rad: float = field(default=0.3, metadata={"ge": 0.0, "le": math.pi / 2})
     ct_int_band_m: float = field(default=0.5, metadata={"ge": 0.0})
+    k_beta: float = field(default=0.0, metadata={"ge": 0.0, "le": 1.0})
+    beta_max_rad: float = field(default=0.6, metadata={"ge": 0.0, "le": math.pi / 2})
+    beta_speed_mps: float = field(default=0.05, metadata={"gt": 0.0})
+    crab_mass_kg: float = field(default=0.0, metadata={"ge": 0.0})
+    crab_y_v: float = field(default=0.0, metadata={"ge": 0.0})
+    crab_y_vv: float = field(default=0.0, metadata={"ge": 0.0})
 
 
 @dataclass(frozen=True, slots=True)
@@ -474,6 +486,60 @@ def yaw_damping_torque(omega_o_radps: float, kappa_1pm: float, v_s_mps: float,
     0.0
     """
     return -k_omega * (omega_o_radps - kappa_1pm * v_s_mps)
+
+
+def sideslip_compensation(vx_mps: float, vy_mps: float, heading_rad: float,
+                          p: PathParams) -> float:
+    """Eq. (2f): the heading offset k_beta sat(beta) min(1, U / U_beta) [rad] to take off
+    theta_D, beta = atan2(v, u) the object's sideslip (its velocity's angle in its own
+    frame, measured), U its speed. A floating object has no keel: pushed along its x it
+    moves along its course chi = psi + beta, and e_CT responds to chi, not psi; drift
+    (current, wind on the pushers) and the sway drag that carries the centripetal force
+    on an arc hold beta at tenths of a radian. Holding psi_D = theta_D - beta makes eq. (2)
+    a course law: Fossen's LOS guidance with crab-angle compensation (Fossen, Handbook of
+    Marine Craft Hydrodynamics and Motion Control, 2011, Sec. 10.3.2: psi_d = chi_d -
+    beta). Faded out at low speed, where the velocity's direction is noise.
+
+    >>> p = PathParams(k_beta=1.0, beta_max_rad=0.6, beta_speed_mps=0.05)
+    >>> round(sideslip_compensation(0.15, -0.075, 0.0, p), 4)   # drifting right at 27 deg
+    -0.4636
+    >>> round(sideslip_compensation(0.02, -0.01, 0.0, p), 4)    # 0.022 m/s: 45 % of it
+    -0.2073
+    >>> sideslip_compensation(0.1, 0.2, 0.0, p)                 # bounded
+    0.6
+    """
+    u_spd = math.hypot(vx_mps, vy_mps)
+    if p.k_beta <= 0.0 or u_spd == 0.0:
+        return 0.0
+    beta = wrap_angle(math.atan2(vy_mps, vx_mps) - heading_rad)
+    beta = max(min(beta, p.beta_max_rad), -p.beta_max_rad)
+    return p.k_beta * beta * min(1.0, u_spd / p.beta_speed_mps)
+
+
+def crab_angle_ff(kappa_1pm: float, u_mps: float, p: PathParams) -> float:
+    """Eq. (2g): the sideslip beta_ff [rad] a keel-less object needs to follow an arc of
+    curvature kappa at speed U: the centripetal force m U^2 kappa comes only from sway
+    drag, Y_v |v| + Y_vv v^2 = m U^2 kappa, so v = (-Y_v + sqrt(Y_v^2 + 4 Y_vv m U^2
+    |kappa|)) / (2 Y_vv) toward the outside of the turn and beta_ff = -sign(kappa)
+    atan(v / U) (the steady-turn sway balance of Fossen 2011, Sec. 7.1, with no rudder or
+    keel lift), bounded by ``beta_max_rad``. Off (0) unless ``crab_mass_kg`` > 0.
+
+    >>> p = PathParams(crab_mass_kg=242.0, crab_y_v=4.8, crab_y_vv=96.0)
+    >>> round(crab_angle_ff(1 / 8, 0.15, p), 3)   # the barge on R = 8 m at 0.15 m/s: 23 deg
+    -0.397
+    >>> round(crab_angle_ff(-1 / 8, 0.05, p), 3), crab_angle_ff(0.0, 0.15, p)  # slower: less
+    (0.247, 0.0)
+    """
+    if p.crab_mass_kg <= 0.0 or kappa_1pm == 0.0 or u_mps <= 0.0:
+        return 0.0
+    f = p.crab_mass_kg * u_mps * u_mps * abs(kappa_1pm)
+    if p.crab_y_vv > 0.0:
+        v = (-p.crab_y_v + math.sqrt(p.crab_y_v ** 2 + 4.0 * p.crab_y_vv * f)) / (2.0 * p.crab_y_vv)
+    elif p.crab_y_v > 0.0:
+        v = f / p.crab_y_v
+    else:
+        return 0.0
+    return -math.copysign(min(math.atan2(v, u_mps), p.beta_max_rad), kappa_1pm)
 
 
 def lookahead_heading(path: Path, s_m: float, lookahead_m: float) -> float:
@@ -591,8 +657,8 @@ def path_control(path: Path, box_x_m: float, box_y_m: float, box_heading_rad: fl
 
     ``s_prev_m``: the last tick's progress (``PathOutput.progress_m``), which windows
     the projection (:meth:`Path.project_near`); None: the global closest point.
-    ``box_vel_world`` (vx, vy, omega) and ``ct_integral_m_s`` are used only by (1a) and
-    (2e) (``k_omega``, ``ki_ct`` > 0).
+    ``box_vel_world`` (vx, vy, omega) and ``ct_integral_m_s`` are used only by (1a), (2e)
+    (2f) and (2g) (``k_omega``, ``ki_ct``, ``k_beta``, ``crab_mass_kg`` > 0).
 
     End of path: once progress reaches ``length - end_tolerance`` the output
     is ``done`` and tau = 0 (stop pushing; the caller holds the robots).
@@ -618,6 +684,11 @@ def path_control(path: Path, box_x_m: float, box_y_m: float, box_heading_rad: fl
         theta_d = desired_heading_pi(theta_ref, proj.e_ct_m, ct_integral_m_s, p.k_ct, p.ki_ct)
     else:
         theta_d = desired_heading(theta_ref, proj.e_ct_m, p.k_ct)
+    if p.k_beta > 0.0 or p.crab_mass_kg > 0.0:
+        beta_ff = crab_angle_ff(kappa, math.hypot(box_vel_world[0], box_vel_world[1]), p)
+        beta_fb = sideslip_compensation(box_vel_world[0], box_vel_world[1],
+                                        box_heading_rad + beta_ff, p)
+        theta_d = wrap_angle(theta_d - beta_ff - beta_fb)
     if done:
         tau = np.zeros(3)
     else:

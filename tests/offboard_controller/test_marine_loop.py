@@ -211,3 +211,34 @@ def test_square_headings_keep_the_boats_square_to_the_barge_on_an_arc(sc) -> Non
     _, rigid = architecture_tick(*args, replace(cfg, rigid_headings=True), HybridState(), *tail)
     assert square.c_d[-3:].tolist() == pytest.approx([0.0, 0.0, 0.0])
     assert all(p < -0.1 for p in rigid.c_d[-3:])  # (2d): behind a left turn, turned out right
+
+
+def test_sideslip_compensation_makes_eq_2_a_course_law() -> None:
+    """(2f): an object on the path's line, heading along it but drifting at beta, is asked
+    to turn by -beta (k_beta = 1), so its course, not its heading, comes onto theta_D."""
+    from control.path import Path, PathParams, path_control
+    line = Path.polyline([(0.0, 0.0), (10.0, 0.0)])
+    p = PathParams(k_beta=1.0, beta_max_rad=0.6, beta_speed_mps=0.05, law="paper")
+    beta = -0.3  # sliding right at 0.3 rad
+    v = (0.15 * math.cos(beta), 0.15 * math.sin(beta), 0.0)
+    out = path_control(line, 2.0, 0.0, 0.0, p, None, v)
+    assert out.theta_d_rad == pytest.approx(0.3)
+    assert path_control(line, 2.0, 0.0, 0.0, replace(p, k_beta=0.5), None, v).theta_d_rad \
+        == pytest.approx(0.15)
+    # at rest the velocity's direction means nothing: no compensation
+    assert path_control(line, 2.0, 0.0, 0.0, p, None, (0.0, 0.0, 0.0)).theta_d_rad == 0.0
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.floats(0.02, 0.3), st.floats(-0.5, 0.5).filter(lambda k: abs(k) > 1e-3))
+def test_the_crab_angle_ff_balances_sway_drag_with_the_centripetal_force(u: float,
+                                                                        kappa: float) -> None:
+    """(2g): at v = U tan|beta_ff| the barge's sway drag is m U^2 |kappa|, and beta_ff
+    points the heading into the turn (the body slides to the outside)."""
+    from control.path import PathParams, crab_angle_ff
+    p = PathParams(crab_mass_kg=242.0, crab_y_v=4.8, crab_y_vv=96.0, beta_max_rad=1.5)
+    b = crab_angle_ff(kappa, u, p)
+    v = u * math.tan(abs(b))
+    assert 4.8 * v + 96.0 * v * v == pytest.approx(242.0 * u * u * abs(kappa), rel=1e-9)
+    assert b * kappa < 0
+    assert abs(crab_angle_ff(kappa, u, replace(p, beta_max_rad=0.1))) <= 0.1

@@ -14,7 +14,7 @@ from testbed.scenario import ControllerConfig, load_scenario
 
 def test_the_laws_fields_are_declared_once_and_keep_their_scenario_keys():
     laws = [f.name for f in dataclasses.fields(ArchitectureParams)]
-    assert laws == ["path", "hybrid", "robot", "c_d", "plate_reach_m"]
+    assert laws == ["path", "hybrid", "robot", "c_d", "plate_reach_m", "rigid_headings"]
     assert not set(laws) & set(vars(ControllerConfig).get("__annotations__", {}))
     sc = load_scenario("deploy/scenarios/paper.toml", ["controller.path.k_ct=0.7",
                                                        "controller.c_d=[-0.8, 0, 0, 0.6, 0, 0]"])
