@@ -9,6 +9,7 @@ makes. ``--trials`` (default 10) per scenario; ``--only`` a comma list of names.
 from __future__ import annotations
 
 import argparse
+import logging
 import statistics
 import time
 
@@ -24,6 +25,7 @@ def main() -> None:
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--only", default=",".join(SCENARIOS))
     a = ap.parse_args()
+    logging.disable(logging.WARNING)  # the re-plan's warning, once per trial, is in the table
     print(f"{'scenario':20s} {'robots':>6s} {'converged':>10s}  RMS e_CT [m] median (range)  "
           "ends                         wall [s]")
     for name in a.only.split(","):
