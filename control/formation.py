@@ -75,8 +75,9 @@ def formation_from_poses(poses_p: Array, normals_rad: tuple[float, ...],
     """
     ys = [float(poses_p[3 * i + 1]) for i in range(len(normals_rad))]
     a, b = int(np.argmax(ys)), int(np.argmin(ys))
-    if a == b:
-        raise ValueError("formation: the robots must not all stand at one point")
+    if a == b or ys[a] - ys[b] < 0.1:  # d < 5 cm: theta_c is ill-defined, the law holds for good
+        raise ValueError("formation: the robots must stand at least 0.1 m apart across the "
+                         f"push, got a spread of {ys[a] - ys[b]:.3g} m")
     c_d = NRobotCluster(len(normals_rad), (a, b)).forward(np.asarray(poses_p, dtype=float))
     return Formation(tuple(float(n) for n in normals_rad), float(direction_rad),
                      tuple(float(v) for v in c_d), (a, b))

@@ -381,7 +381,10 @@ class ControllerNode(Node):
         contacts, gains given as six (spread again). With the task state machine the
         mission starts over for the survivors (those at the face back off and approach
         their new contacts, round the bodies). Until then, and where it cannot, the loss
-        holds the push. A ``formation`` run event says what was planned."""
+        holds the push. A ``formation`` run event says what was planned. The re-plan (a
+        branch and bound, ~0.1 s) runs inside this tick: under Zenoh that tick is late.
+        The metrics keep the start's formation (testbed.analysis: d and y_c after a
+        re-plan are of a cluster that includes the lost robot)."""
         after_ns = self.cfg.replan_after_s * 1e9
         gone = [i for i in self.active if f"robot_{i}" in self.dead_peers
                 and f"robot_{i}" not in self.dropped  # (a failed re-plan is not retried)

@@ -112,5 +112,5 @@ def test_spread_gains_keeps_3n_vectors_and_a_formation_needs_two_distinct_robots
     assert g9.selection == (0.0, 1.0, 0.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     with pytest.raises(ValueError, match="kp_force needs 9 values"):
         replace(g9, kp_force=(0.0,) * 6)
-    with pytest.raises(ValueError, match="must not all stand at one point"):
+    with pytest.raises(ValueError, match="at least 0.1 m apart across the push"):
         formation_from_poses(np.zeros(6), (0.0, 0.0), 0.0)
