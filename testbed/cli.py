@@ -318,8 +318,11 @@ def cmd_run(a: argparse.Namespace) -> int:
                       f"(wall {res.wall_s:.1f} s)")
     _print_metrics(f"{a.scenario}: the paper's metrics (truth-based)",
                    [(f"trial {r.trial + 1}", _report(r, base)) for r in results])
-    console.print("d is the cluster size of Sec. III (half the robot spacing); set point "
-                  f"{base.controller.c_d[3]} m. {_converged_note(base)}")
+    from testbed.analysis import d_setpoint
+
+    console.print("d is the cluster size of Sec. III (half the spacing of the two robots "
+                  f"farthest apart across the push); set point {d_setpoint(base):.3g} m. "
+                  f"{_converged_note(base)}")
     console.print(f"logs: {escape(str(out_dir))}/trial<N>.mcap"
                   + ("" if a.runtime == "sim" else
                      f", each process's output in {escape(str(out_dir))}/trial<N>-logs/"))
