@@ -148,9 +148,24 @@ def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float]) -> list[float]
     [0.9, 0.5, 0.1]
     >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [-0.4, 0.0, 0.4])]   # port cut to 0
     [3.0, 0.5, 0.0]
+    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [0.1, 0.1, 0.1])]    # no lever: shared
+    [0.5, 0.5, 0.5]
     """
-    a = np.vstack([np.ones(len(ys_m)), -np.asarray(ys_m, dtype=float)])
-    f = a.T @ np.linalg.solve(a @ a.T, np.array([f_x_n, t_z_nm]))
+    n = len(ys_m)
+    if not math.isfinite(f_x_n):
+        return [0.0] * n
+    equal = [max(0.0, f_x_n) / n] * n
+    ys = np.asarray(ys_m, dtype=float)
+    if (not (np.all(np.isfinite(ys)) and math.isfinite(t_z_nm))
+            or max(ys_m) - min(ys_m) < 1e-3):
+        # boats estimated at one y (a tracker outlier) give the torque no lever (A A^T is
+        # singular): the push alone, shared equally
+        return equal
+    a = np.vstack([np.ones(n), -ys])
+    try:
+        f = np.linalg.pinv(a) @ np.array([f_x_n, t_z_nm])
+    except np.linalg.LinAlgError:  # SVD not converging (absurd magnitudes): as above
+        return equal
     return [max(0.0, float(x)) for x in f]
 
 
@@ -185,13 +200,11 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
     except SingularConfigurationError as exc:
         return node._hold(now_ns, f"singular: {exc}", ages)
     node.path_done = out.path.done
-    w = node.stall.update((now_ns - (node.t0_ns or 0)) * 1e-9, out.path.progress_m,
-                          out.path.e_ct_m, float(out.tau_m[0]), float(out.tau_d[0]))
-    if w is not None and w.stalled:
+    stalled = node._supervise_stall(now_ns, out.path.progress_m, out.path.e_ct_m,
+                                    float(out.tau_m[0]), float(out.tau_d[0]), ages)
+    if stalled is not None:  # the law starts over after the back-off; the progress stands
         node.state = ArchitectureState(progress_m=out.path.progress_m)
-        return node._hold(now_ns, node._stalled(now_ns, w.force_n, w.span_s), ages)
-    if w is not None and w.gain_m >= node.stall_params.progress_m:
-        node.stalls = 0
+        return stalled
     result = node._transition(now_ns, None)
     rdot = out.r_dot_world
     r_obj = robots_in_object_frame(robots, push_frame(box, node.formation.direction_rad))
@@ -209,7 +222,7 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
     k = keys.status(node.run)
     result.append((k, ControllerStatus(
         now_ns, node.next_seq(k), out.path.e_ct_m, out.path.theta_p_rad, out.path.theta_d_rad,
-        out.path.progress_m, out.path.done, vec(out.tau_d), vec(out.tau_m), vec(out.c),
+        out.path.progress_m, node._done(), vec(out.tau_d), vec(out.tau_m), vec(out.c),
         vec(out.c_d), vec(out.hybrid.cdot_f), vec(out.hybrid.cdot_p),
         vec(cfg.hybrid.selection), box, False, "", tuple(ages))))
     return result

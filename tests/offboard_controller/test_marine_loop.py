@@ -198,17 +198,20 @@ def test_fender_shares_give_the_push_and_torque_or_cut_what_would_pull(f_x: floa
 
 
 def test_square_headings_keep_the_boats_square_to_the_barge_on_an_arc(sc) -> None:  # type: ignore[no-untyped-def]
-    from control.architecture import HybridState, architecture_tick
+    from control.architecture import ArchitectureParams, TickOutput, architecture_tick
+    from control.hybrid import HybridState
     from control.path import Path
     fm = formation_for(sc)
     arc = Path.chain(0, 0, 0, [("arc", 8.0, math.pi / 2)])
     boats = [(x, y, 0.0) for x, y, _ in boat_offsets(sc.marine, 3)]
-    args = (fm.cluster(), arc)
-    tail = ((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), boats, np.ones(3), 0.1, fm)
+
+    def tick(p: ArchitectureParams) -> TickOutput:
+        return architecture_tick(fm.cluster(), arc, p, HybridState(), (0.0, 0.0, 0.0),
+                                 (0.0, 0.0, 0.0), boats, np.ones(3), 0.1, fm)[1]
+
     cfg = ControllerNode(sc).cfg  # the gains spread over the three boats
     assert cfg.rigid_headings is False
-    _, square = architecture_tick(*args, cfg, HybridState(), *tail)
-    _, rigid = architecture_tick(*args, replace(cfg, rigid_headings=True), HybridState(), *tail)
+    square, rigid = tick(cfg), tick(replace(cfg, rigid_headings=True))
     assert square.c_d[-3:].tolist() == pytest.approx([0.0, 0.0, 0.0])
     assert all(p < -0.1 for p in rigid.c_d[-3:])  # (2d): behind a left turn, turned out right
 
@@ -242,3 +245,46 @@ def test_the_crab_angle_ff_balances_sway_drag_with_the_centripetal_force(u: floa
     assert 4.8 * v + 96.0 * v * v == pytest.approx(242.0 * u * u * abs(kappa), rel=1e-9)
     assert b * kappa < 0
     assert abs(crab_angle_ff(kappa, u, replace(p, beta_max_rad=0.1))) <= 0.1
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-1e6, 1e6), st.floats(0.0, 3.0), st.floats(-5.0, 5.0),
+       st.sampled_from([0.0, 1e-9, 1e-4, float("nan"), float("inf"), 1e308]))
+def test_fender_shares_never_raise_when_the_boats_share_one_y(y: float, f_x: float, t_z: float,
+                                                              spread: float) -> None:
+    """A tracker outlier can put the estimated boats on one y (A A^T singular): the push
+    alone is shared, nothing raises, nothing is negative or NaN."""
+    from offboard_controller.marine import fender_shares
+    f = fender_shares(f_x, t_z, [y, y + spread, y])
+    assert len(f) == 3 and all(math.isfinite(v) and v >= 0.0 for v in f)
+    if not spread < 1e-3 or not math.isfinite(spread):
+        return
+    assert f == pytest.approx([f_x / 3] * 3)
+
+
+def test_a_stalled_barge_is_held_by_the_node_s_own_supervisor(sc) -> None:  # type: ignore[no-untyped-def]
+    """The marine tick hands the stall to ControllerNode._supervise_stall: a barge that does
+    not move while the boats push gets the node's stall hold, its retry count and reason,
+    and the hold's status reports path_done through the node (_done)."""
+    from control.progress import StallParams
+    node = ControllerNode(sc, StallParams(window_s=2.0, progress_m=0.15, retries=1,
+                                          backoff_s=1.0))
+    barge = (2.0, 0.0, 0.0)
+    boats = [(barge[0] + x, barge[1] + y, h) for x, y, h in boat_offsets(sc.marine, 3)]
+    period = round(1e9 / sc.controller.rate_hz)
+    held: list[ControllerStatus] = []
+    for k in range(1, 80):
+        t = k * period
+        node.on_message("", _pose(t - 1, k, "box", *barge, 1.1), t)
+        for i, p in enumerate(boats, start=1):
+            node.on_message("", _pose(t - 1, k, f"robot_{i}", *p, 0.55), t)
+            node.on_message("", ForceReading(t - 1, k, i, 1.0), t)  # pushing, going nowhere
+        held += [m for _, m in node.on_timer("control", t)
+                 if isinstance(m, ControllerStatus) and m.holding]
+    reasons = {s.hold_reason.split(" (")[0] for s in held
+               if s.hold_reason.startswith("stalled")}
+    assert node.stalls >= 1 and reasons, [s.hold_reason for s in held][-3:]
+    assert all(s.path_done is False for s in held)
+    from control.architecture import ArchitectureState
+    # the law restarted, its progress kept
+    assert isinstance(node.state, ArchitectureState) and node.state.progress_m is not None
