@@ -98,7 +98,9 @@ def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_0
     from testbed.transport.zenoh import ZenohArgs, ZenohRunner, open_session
 
     endpoint = f"tcp/127.0.0.1:{free_port()}"
-    links = LinkTable(links_for(profile), seed, time.time_ns())
+    # no outage before the first send is seen (the epoch far ahead): the child may take
+    # seconds to start on a loaded machine
+    links = LinkTable(links_for(profile), seed, time.time_ns() + 10**18)
 
     def first_send(stamp_ns: int) -> None:
         # outages count from the first send, whatever the child took to start (seconds,
@@ -115,7 +117,6 @@ def run_zenoh_pair(profile: LinkProfile, count: int = 2000, period_ns: int = 1_0
         ctx = mp.get_context("spawn")
         proc = ctx.Process(target=_pinger_process, args=(endpoint, count, period_ns, 0.2))
         proc.start()
-        links.epoch_ns = time.time_ns() + 300_000_000  # until the first send says when
         side = threading.Thread(target=during, args=(endpoint,)) if during else None
         if side:
             side.start()
