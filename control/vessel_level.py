@@ -300,6 +300,8 @@ class Thrusters:
     [0.5, 0.5, 0.0]
     >>> tau, s = ts.saturate((4.0, 0.0, 0.0)); [round(x, 6) + 0.0 for x in tau], round(s, 6)
     ([2.0, 0.0, 0.0], 0.5)
+    >>> round(ts.surge_reach_n(), 6)
+    2.0
     """
 
     def __init__(self, thrusters: Sequence[Thruster]) -> None:
@@ -315,6 +317,11 @@ class Thrusters:
         boat computer's allocation (a proper one is constrained: Fossen 2011, Ch. 12)."""
         f = self.b_pinv @ np.asarray(tau, dtype=float)
         return [min(h, max(lo, float(x))) for lo, h, x in zip(self.lo, self.hi, f)]
+
+    def surge_reach_n(self) -> float:
+        """The most surge [N] the thrusters give with no sway or yaw (2 N for the layout
+        above: both stern propellers full ahead)."""
+        return self.saturate((1e6, 0.0, 0.0))[0][0]
 
     def saturate(self, tau: Sequence[float]) -> tuple[Vec3, float]:
         """(B s f, s) with f = pinv(B) tau and s in [0, 1] the largest scale at which every

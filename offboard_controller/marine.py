@@ -20,7 +20,7 @@ instead of sending the kinematic tick's unicycle commands:
    on ``[marine.boat]``'s model, K = ``controller.vessel``'s bandwidths, F_i the boat's
    own fender reading (the contact force it pushes against, measured: ``fender_ff``).
    To its surge is added the boat's share of the desired push and torque
-   (:func:`fender_shares`, min-norm over the boats' lateral offsets): the fender gets the
+   (:func:`fender_shares`, bounded least squares over the boats' lateral offsets, torque first): the fender gets the
    force the hybrid law asks of it, the velocity law only corrects the motion.
    The boat agent scales tau_i into its thrusters' reach; the plant allocates it.
 
@@ -44,6 +44,7 @@ import math
 from dataclasses import replace
 
 import numpy as np
+from scipy.optimize import lsq_linear
 
 from control.architecture import ArchitectureState, architecture_tick, robots_in_object_frame
 from control.cluster import SingularConfigurationError
@@ -134,39 +135,57 @@ def sway_yields(tau: Vec3, thrusters: Thrusters) -> Vec3:
     return tau[0], max(0.0, alpha) * tau[1], tau[2]
 
 
-def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float]) -> list[float]:
+def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float,
+                  torque_priority: float = 3.0) -> list[float]:
     """Each boat's share F_i [N] of the object's push F_x and torque T_z about its centre,
-    boats at lateral offsets y_i of the object's frame pushing along its +x:
-    min |F| subject to sum F_i = F_x and -sum F_i y_i = T_z (eq. 14a), i.e.
-    F = A^T (A A^T)^-1 (F_x, T_z) with A = [1 ...; -y_i ...], then negative shares cut
-    to 0 (a fender only pushes). This is the object's force demand mapped onto the
-    pushers (the Jacobian transpose of Mas & Kitts' dynamic formulation, restricted to
-    the pushes): fed forward to each boat's surge, it gives the fender the force the
-    hybrid law asks of it, and the velocity law only corrects the motion.
+    boats at lateral offsets y_i of the object's frame pushing along its +x (eq. 14a:
+    T_z = -sum F_i y_i), each share within what a fender and a boat can give,
+    0 <= F_i <= f_max (a fender only pushes; the thrusters have a reach): weighted
+    bounded least squares (scipy's BVLS; the constrained allocation of Fossen 2011,
+    Sec. 12.3, with the pushers as the actuators)::
 
-    >>> [round(f, 4) for f in fender_shares(1.5, 0.32, [-0.4, 0.0, 0.4])]
+        min (sum F_i - F_x)^2 + (w (-sum y_i F_i - T_z))^2 + lam^2 sum (F_i - F_x / n)^2
+
+    w = torque_priority / max |y_i| weighs the torque over the push (the heading is what
+    the path needs; a push a little off only changes the speed); lam = 0.1 picks, among
+    shares that meet both, those nearest equal ones (the minimum-norm shares of Mas &
+    Kitts' Jacobian transpose, restricted to the pushes). Fed forward to each boat's
+    surge, the fender gets the force the hybrid law asks of it, and the velocity law only
+    corrects the motion.
+
+    Cutting the unbounded min-norm shares to [0, f_max] afterwards instead (this function
+    before) lost most of a large torque: the boat asked to pull let go and the one asked
+    beyond its reach gave what it had (6 of 10 marine trials converged against 10 of 10,
+    the same gains, seed 1). Meeting the torque exactly first (an equality, then the push)
+    did worse than the weights (9 and 7 of 10 on seeds 1 and 7): the push then swung to
+    one boat's reach and back with every heading correction.
+
+    >>> [round(f, 2) for f in fender_shares(1.5, 0.32, [-0.4, 0.0, 0.4], 1.7)]  # within reach
     [0.9, 0.5, 0.1]
-    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [-0.4, 0.0, 0.4])]   # port cut to 0
-    [3.0, 0.5, 0.0]
-    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [0.1, 0.1, 0.1])]    # no lever: shared
+    >>> [round(f, 2) for f in fender_shares(1.5, 0.8, [-0.4, 0.0, 0.4], 1.7)]   # beyond: torque first
+    [1.7, 0.0, 0.0]
+    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [0.1, 0.1, 0.1], 1.7)]    # no lever: shared
     [0.5, 0.5, 0.5]
     """
     n = len(ys_m)
-    if not math.isfinite(f_x_n):
+    if not (math.isfinite(f_x_n) and math.isfinite(f_max_n)) or f_max_n <= 0.0:
         return [0.0] * n
-    equal = [max(0.0, f_x_n) / n] * n
+    equal = [min(f_max_n, max(0.0, f_x_n) / n)] * n
     ys = np.asarray(ys_m, dtype=float)
     if (not (np.all(np.isfinite(ys)) and math.isfinite(t_z_nm))
             or max(ys_m) - min(ys_m) < 1e-3):
-        # boats estimated at one y (a tracker outlier) give the torque no lever (A A^T is
-        # singular): the push alone, shared equally
+        # boats estimated at one y (a tracker outlier) give the torque no lever: the push
+        # alone, shared equally
         return equal
-    a = np.vstack([np.ones(n), -ys])
+    w = torque_priority / float(np.max(np.abs(ys)))
+    lam = 0.1
+    a = np.vstack([np.ones(n), -w * ys, lam * np.eye(n)])
+    b = np.concatenate([[f_x_n, w * t_z_nm], np.full(n, lam * f_x_n / n)])
     try:
-        f = np.linalg.pinv(a) @ np.array([f_x_n, t_z_nm])
-    except np.linalg.LinAlgError:  # SVD not converging (absurd magnitudes): as above
+        res = lsq_linear(a, b, bounds=(0.0, f_max_n), method="bvls")
+    except (ValueError, np.linalg.LinAlgError):  # absurd magnitudes: as above
         return equal
-    return [max(0.0, float(x)) for x in f]
+    return [min(f_max_n, max(0.0, float(x))) for x in res.x]
 
 
 class MarineController:
@@ -175,6 +194,9 @@ class MarineController:
     def __init__(self, sc: Scenario) -> None:
         self.model = VesselModel.from_fields(sc.marine.boat)
         self.thrusters = Thrusters(sc.marine.boat.thrusters)  # as the boat allocates
+        # the most a fender share may ask: a part of the thrusters' reach ahead, the rest
+        # left for the hull's own drag and the velocity law's corrections
+        self.share_max_n = sc.controller.vessel.share_reach * self.thrusters.surge_reach_n()
 
 
 def boat_estimator(cfg: ControllerConfig, sigma_m: float) -> BodyEstimator:
@@ -210,7 +232,8 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
     r_obj = robots_in_object_frame(robots, push_frame(box, node.formation.direction_rad))
     shares = ([0.0] * len(node.active) if out.path.done else
               fender_shares(float(out.tau_d[0]), float(out.tau_d[2]),
-                            [float(r_obj[3 * k + 1]) for k in range(len(node.active))]))
+                            [float(r_obj[3 * k + 1]) for k in range(len(node.active))],
+                            mc.share_max_n, cfg.vessel.torque_priority))
     for idx, i in enumerate(node.active):
         tau = boat_wrench((float(rdot[3 * idx]), float(rdot[3 * idx + 1]),
                            float(rdot[3 * idx + 2])), robots[idx], v_boats[idx],

@@ -472,11 +472,17 @@ class VesselControlConfig(VelocityGains):
     ``sigma_acc_mps2``, ``sigma_alpha_radps2``: the process noise of each boat's
     constant-velocity filter (a boat has no odometry; its velocity is the filter's);
     ``fender_ff`` adds the boat's fender reading to its surge (the contact force it
-    pushes against, measured)."""
+    pushes against, measured); ``share_reach``, ``torque_priority``: the bound and the torque's weight of the
+    fender shares (:func:`offboard_controller.marine.fender_shares`)."""
 
     sigma_acc_mps2: float = bounded(0.1, gt=0)
     sigma_alpha_radps2: float = bounded(0.1, gt=0)
     fender_ff: bool = True
+    # offboard_controller.marine.fender_shares: a share is at most this part of the
+    # thrusters' reach ahead (the rest: the hull's own drag and the velocity law), and
+    # the torque weighs torque_priority times the push (per the boats' largest lever)
+    share_reach: float = bounded(0.85, gt=0, le=1)
+    torque_priority: float = bounded(3.0, ge=0)
 
 
 @dataclass(frozen=True, slots=True)

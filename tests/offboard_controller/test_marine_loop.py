@@ -186,15 +186,34 @@ def test_integral_cross_track_removes_a_current_s_offset() -> None:
 
 @settings(max_examples=60, deadline=None)
 @given(st.floats(0.0, 3.0), st.floats(-2.0, 2.0), st.floats(-0.1, 0.1))
-def test_fender_shares_give_the_push_and_torque_or_cut_what_would_pull(f_x: float, t_z: float,
-                                                                      y0: float) -> None:
+def test_fender_shares_stay_in_reach_and_give_the_torque_first(f_x: float, t_z: float,
+                                                               y0: float) -> None:
+    """Every share is a push within the boat's reach; the torque is what was asked, or as
+    much of it as the boats on the turning side can give at full reach, less what the
+    push's weight takes: with no push asked, one boat on lever l gives w^2 l^2 / (1 + w^2 l^2)
+    of it, w = 3 / max |y| (0.76 for l = 0.3 m, max |y| = 0.5 m: the worst case here)."""
     from offboard_controller.marine import fender_shares
-    ys = [y0 - 0.4, y0, y0 + 0.4]
-    f = fender_shares(f_x, t_z, ys)
-    assert min(f) >= 0.0
-    if min(fender_shares(f_x, t_z, ys)) > 0.0:
-        assert sum(f) == pytest.approx(f_x, abs=1e-9)
-        assert -sum(fi * yi for fi, yi in zip(f, ys)) == pytest.approx(t_z, abs=1e-9)
+    ys, f_max = [y0 - 0.4, y0, y0 + 0.4], 1.7
+    f = fender_shares(f_x, t_z, ys, f_max)
+    assert all(0.0 <= v <= f_max for v in f)
+    torque = -sum(fi * yi for fi, yi in zip(f, ys))
+    # the most torque of this sign: every boat whose push turns that way at full reach
+    reach = f_max * sum(max(0.0, -math.copysign(1.0, t_z) * y) for y in ys)
+    assert abs(torque) >= 0.75 * min(abs(t_z), reach) - 1e-3
+    assert abs(torque) <= abs(t_z) + 0.02 and torque * t_z >= -1e-3  # lam: a few mN m
+    unbounded = np.linalg.pinv(np.vstack([np.ones(3), -np.array(ys)])) @ [f_x, t_z]
+    if unbounded.min() > 0.0 and unbounded.max() < f_max:  # within reach: both as asked
+        assert sum(f) == pytest.approx(f_x, abs=0.02)
+        assert torque == pytest.approx(t_z, abs=0.02)
+
+
+def test_a_torque_beyond_the_unbounded_shares_is_given_by_the_turning_side() -> None:
+    """Cutting the min-norm shares afterwards (the former allocation) gave 0.59 of 0.8 N m
+    with a 1.96 N push; the bounded shares put the port boat at its reach alone."""
+    from offboard_controller.marine import fender_shares
+    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7)
+    assert f == pytest.approx([1.7, 0.0, 0.0], abs=1e-3)
+    assert 0.4 * f[0] > 0.6
 
 
 def test_square_headings_keep_the_boats_square_to_the_barge_on_an_arc(sc) -> None:  # type: ignore[no-untyped-def]
@@ -255,7 +274,7 @@ def test_fender_shares_never_raise_when_the_boats_share_one_y(y: float, f_x: flo
     """A tracker outlier can put the estimated boats on one y (A A^T singular): the push
     alone is shared, nothing raises, nothing is negative or NaN."""
     from offboard_controller.marine import fender_shares
-    f = fender_shares(f_x, t_z, [y, y + spread, y])
+    f = fender_shares(f_x, t_z, [y, y + spread, y], 1.7)
     assert len(f) == 3 and all(math.isfinite(v) and v >= 0.0 for v in f)
     if not spread < 1e-3 or not math.isfinite(spread):
         return
