@@ -136,7 +136,7 @@ def sway_yields(tau: Vec3, thrusters: Thrusters) -> Vec3:
 
 
 def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float,
-                  torque_priority: float = 3.0) -> list[float]:
+                  torque_priority: float = 3.0, f_min_n: float = 0.0) -> list[float]:
     """Each boat's share F_i [N] of the object's push F_x and torque T_z about its centre,
     boats at lateral offsets y_i of the object's frame pushing along its +x (eq. 14a:
     T_z = -sum F_i y_i), each share within what a fender and a boat can give,
@@ -179,13 +179,14 @@ def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float
         return equal
     w = torque_priority / float(np.max(np.abs(ys)))
     lam = 0.1
+    lo = min(f_min_n, max(0.0, f_x_n) / n, f_max_n)
     a = np.vstack([np.ones(n), -w * ys, lam * np.eye(n)])
     b = np.concatenate([[f_x_n, w * t_z_nm], np.full(n, lam * f_x_n / n)])
     try:
-        res = lsq_linear(a, b, bounds=(0.0, f_max_n), method="bvls")
+        res = lsq_linear(a, b, bounds=(lo, f_max_n), method="bvls")
     except (ValueError, np.linalg.LinAlgError):  # absurd magnitudes: as above
         return equal
-    return [min(f_max_n, max(0.0, float(x))) for x in res.x]
+    return [min(f_max_n, max(lo, float(x))) for x in res.x]
 
 
 class MarineController:
@@ -233,7 +234,8 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
     shares = ([0.0] * len(node.active) if out.path.done else
               fender_shares(float(out.tau_d[0]), float(out.tau_d[2]),
                             [float(r_obj[3 * k + 1]) for k in range(len(node.active))],
-                            mc.share_max_n, cfg.vessel.torque_priority))
+                            mc.share_max_n, cfg.vessel.torque_priority,
+                            cfg.vessel.share_min_n))
     for idx, i in enumerate(node.active):
         tau = boat_wrench((float(rdot[3 * idx]), float(rdot[3 * idx + 1]),
                            float(rdot[3 * idx + 2])), robots[idx], v_boats[idx],

@@ -483,6 +483,9 @@ class VesselControlConfig(VelocityGains):
     # the torque weighs torque_priority times the push (per the boats' largest lever)
     share_reach: float = bounded(0.85, gt=0, le=1)
     torque_priority: float = bounded(3.0, ge=0)
+    # every boat's share is at least this [N] (no more than an equal share of the push):
+    # a loaded fender's friction holds the boat on the stern as the barge turns
+    share_min_n: float = bounded(0.0, ge=0, le=10)
 
 
 @dataclass(frozen=True, slots=True)

@@ -207,6 +207,18 @@ def test_fender_shares_stay_in_reach_and_give_the_torque_first(f_x: float, t_z: 
         assert torque == pytest.approx(t_z, abs=0.02)
 
 
+def test_every_boat_keeps_its_least_share_unless_the_push_is_smaller() -> None:
+    """share_min_n: a boat keeps its fender loaded (its friction holds it on the stern)
+    while the others turn the barge; a push smaller than the boats' least shares is
+    shared equally, never raised."""
+    from offboard_controller.marine import fender_shares
+    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7, f_min_n=0.2)
+    assert min(f) == pytest.approx(0.2, abs=1e-6) and f[0] == pytest.approx(1.7, abs=1e-3)
+    assert fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7)[2] == pytest.approx(0.0, abs=1e-6)
+    low = fender_shares(0.3, 0.8, [-0.4, 0.0, 0.4], 1.7, f_min_n=0.2)
+    assert min(low) == pytest.approx(0.1, abs=1e-6)  # 0.3 N / 3: the push's own share
+
+
 def test_a_torque_beyond_the_unbounded_shares_is_given_by_the_turning_side() -> None:
     """Cutting the min-norm shares afterwards (the former allocation) gave 0.59 of 0.8 N m
     with a 1.96 N push; the bounded shares put the port boat at its reach alone."""

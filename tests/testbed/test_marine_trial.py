@@ -24,3 +24,17 @@ def test_three_boats_push_the_barge_to_the_end_of_a_line() -> None:
     assert st is not None and len(st.c) == 9 and not o.deaths
     assert abs(m.d_offset_m) < 0.05, m  # the outer boats kept their 0.4 m from the middle
     assert abs(m.mean_ect_m) < 0.5, m
+
+
+def test_the_boats_bring_the_barge_from_1_m_downwind_round_the_arc_into_the_band() -> None:
+    """marine.toml's hardest start (trial 0: 1 m to the right, downwind of the current and
+    the wind): the barge reaches the path, follows the 60 deg arc and ends on the last leg
+    within the band. It needs the torque the bounded fender shares give: with the shares
+    cut after an unbounded solve, or a stiff surge loop, this trial ended 1.1 m inside the
+    turn (the README's marine section)."""
+    sc, pose = for_trial(load_scenario("deploy/scenarios/marine.toml"), 0)
+    o = run_sim_trial(sc, pose, None, log=False)
+    m = o.metrics
+    assert o.ended == "end of path" and m.travelled and m.settled, m
+    assert m.converged and abs(m.final_ect_m) < sc.trial.converge_band_m, m
+    assert m.rms_ect_m < 0.3, m
