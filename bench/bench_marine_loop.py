@@ -58,13 +58,17 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--trials", type=int, default=10)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="an override for every row (to compare a change of gains)")
+    ap.add_argument("--rows", default="", help="a comma list of row numbers (default: all)")
     a = ap.parse_args()
+    rows = [ROWS[int(i)] for i in a.rows.split(",")] if a.rows else ROWS
     print(f"{'row':14s} {'seed':>4s} {'converged':>9s}  Wilson 95 %   RMS e_CT [m] median (range)"
           "  |e_CT| at the end, worst [m]  wall [s]")
     with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as pool:
-        for name, seed, sets in ROWS:
+        for name, seed, sets in rows:
             t0 = time.perf_counter()
-            res = list(pool.map(one, [(seed, k, sets) for k in range(a.trials)]))
+            res = list(pool.map(one, [(seed, k, [*a.set, *sets]) for k in range(a.trials)]))
             ok = sum(r[0] for r in res)
             rms = [r[1] for r in res if r[1] == r[1]]
             lo, hi = wilson(ok, a.trials)
