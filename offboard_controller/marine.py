@@ -20,8 +20,9 @@ instead of sending the kinematic tick's unicycle commands:
    on ``[marine.boat]``'s model, K = ``controller.vessel``'s bandwidths, F_i the boat's
    own fender reading (the contact force it pushes against, measured: ``fender_ff``).
    To its surge is added the boat's share of the desired push and torque
-   (:func:`fender_shares`, bounded least squares over the boats' lateral offsets, torque first): the fender gets the
-   force the hybrid law asks of it, the velocity law only corrects the motion.
+   (:func:`fender_shares`: bounded least squares over the boats' lateral offsets, the
+   torque weighed first): the fender gets the force the hybrid law asks of it, the
+   velocity law (soft in surge: ``controller.vessel.k_surge``) only corrects the motion.
    The boat agent scales tau_i into its thrusters' reach; the plant allocates it.
 
 This is Mas & Kitts' partitioned structure at the boat level: a kinematic cluster-space
