@@ -5,8 +5,8 @@ and in calm water, with the former gains as the same-run baseline.
 Each row: `--trials` (default 10) trials 0..K-1 of one seed, ground truth, through
 `testbed.launch.run_sim_trial(..., log=False)` on `testbed.scenario.for_trial` (the runs
 `testbed run --runtime sim` makes). Printed: converged k/n with its Wilson 95 % interval,
-RMS e_CT median (range) and the worst last-10-s |e_CT|. The gains were chosen on seed 1
-(trials 0-9) and checked on seed 7; seeds 13 and 21 are held out.
+RMS e_CT median (range) and the worst final |e_CT|. The gains were chosen on seeds 1 and
+7 (trials 0-9; six configurations compared); seeds 13 and 21 are held out.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ SCENARIO = "deploy/scenarios/marine.toml"
 CALM = ["marine.env.current_mps.mean=0.0", "marine.env.current_mps.sigma=0.0",
         "marine.env.wind_mps.mean=0.0", "marine.env.wind_mps.sigma=0.0",
         "marine.env.wave_amplitude_m.mean=0.0", "marine.env.wave_amplitude_m.sigma=0.0"]
-# the loop's gains before the bounded shares' tune (7/10 with the former cut-off shares)
+# the loop's gains before this tune (7/10 with the former cut-off shares, seed 1)
 FORMER = ["controller.vessel.k_surge=0.75", "controller.path.k_h=3.0",
           "controller.path.k_omega=45.0"]
 ROWS = [("marine.toml", 1, []), ("marine.toml", 7, []), ("held out", 13, []),
@@ -64,7 +64,7 @@ def main() -> None:
     a = ap.parse_args()
     rows = [ROWS[int(i)] for i in a.rows.split(",")] if a.rows else ROWS
     print(f"{'row':14s} {'seed':>4s} {'converged':>9s}  Wilson 95 %   RMS e_CT [m] median (range)"
-          "  |e_CT| at the end, worst [m]  wall [s]")
+          "  final |e_CT|, worst [m]  wall [s]")
     with ProcessPoolExecutor(a.workers, mp_context=get_context("spawn")) as pool:
         for name, seed, sets in rows:
             t0 = time.perf_counter()
@@ -75,7 +75,7 @@ def main() -> None:
             spread = (f"{statistics.median(rms):.2f} ({min(rms):.2f}-{max(rms):.2f})"
                       if rms else "-")
             print(f"{name:14s} {seed:4d} {ok:4d}/{a.trials:<4d}  {lo:.2f}-{hi:.2f}    "
-                  f"{spread:27s}  {max(r[2] for r in res):28.2f}  {time.perf_counter() - t0:8.1f}")
+                  f"{spread:27s}  {max(r[2] for r in res):23.2f}  {time.perf_counter() - t0:8.1f}")
 
 
 if __name__ == "__main__":

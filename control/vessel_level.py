@@ -319,9 +319,19 @@ class Thrusters:
         return [min(h, max(lo, float(x))) for lo, h, x in zip(self.lo, self.hi, f)]
 
     def surge_reach_n(self) -> float:
-        """The most surge [N] the thrusters give with no sway or yaw (2 N for the layout
-        above: both stern propellers full ahead)."""
-        return self.saturate((1e6, 0.0, 0.0))[0][0]
+        """The surge [N] this allocation gives at saturation with no sway or yaw asked
+        (:meth:`saturate` of a pure surge request: f = s pinv(B) e_x at the largest s
+        keeping every f_i in range; 2 N for the layout above, both stern propellers full
+        ahead)."""
+        p = self.b_pinv[:, 0]
+        s = math.inf
+        for lo, h, x in zip(self.lo, self.hi, p):
+            x = float(x)
+            if x > 1e-12:
+                s = min(s, h / x)
+            elif x < -1e-12:
+                s = min(s, lo / x)
+        return 0.0 if not math.isfinite(s) else max(0.0, s * float((self.b @ p)[0]))
 
     def saturate(self, tau: Sequence[float]) -> tuple[Vec3, float]:
         """(B s f, s) with f = pinv(B) tau and s in [0, 1] the largest scale at which every

@@ -21,7 +21,7 @@ instead of sending the kinematic tick's unicycle commands:
    own fender reading (the contact force it pushes against, measured: ``fender_ff``).
    To its surge is added the boat's share of the desired push and torque
    (:func:`fender_shares`: bounded least squares over the boats' lateral offsets, the
-   torque weighed first): the fender gets the force the hybrid law asks of it, the
+   torque weighted over the push): the fender gets the force the hybrid law asks of it, the
    velocity law (soft in surge: ``controller.vessel.k_surge``) only corrects the motion.
    The boat agent scales tau_i into its thrusters' reach; the plant allocates it.
 
@@ -136,37 +136,41 @@ def sway_yields(tau: Vec3, thrusters: Thrusters) -> Vec3:
     return tau[0], max(0.0, alpha) * tau[1], tau[2]
 
 
-def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float,
-                  torque_priority: float = 3.0, f_min_n: float = 0.0) -> list[float]:
+def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float, *,
+                  torque_priority: float, f_min_n: float = 0.0) -> list[float]:
     """Each boat's share F_i [N] of the object's push F_x and torque T_z about its centre,
     boats at lateral offsets y_i of the object's frame pushing along its +x (eq. 14a:
     T_z = -sum F_i y_i), each share within what a fender and a boat can give,
-    0 <= F_i <= f_max (a fender only pushes; the thrusters have a reach): weighted
+    lo <= F_i <= f_max with lo = min(f_min, max(F_x, 0) / n, f_max) (a fender only
+    pushes, a loaded one keeps its friction grip; the thrusters have a reach): weighted
     bounded least squares (scipy's BVLS; the constrained allocation of Fossen 2011,
     Sec. 12.3, with the pushers as the actuators)::
 
         min (sum F_i - F_x)^2 + (w (-sum y_i F_i - T_z))^2 + lam^2 sum (F_i - F_x / n)^2
 
-    w = torque_priority / max |y_i| weighs the torque over the push (the heading is what
-    the path needs; a push a little off only changes the speed); lam = 0.1 picks, among
-    shares that meet both, those nearest equal ones (the minimum-norm shares of Mas &
-    Kitts' Jacobian transpose, restricted to the pushes). Fed forward to each boat's
+    w = torque_priority / max |y_i| weighs the torque against the push (the heading is
+    what the path needs; a push a little off only changes the speed); lam = 0.1 picks,
+    among shares that meet both, those nearest equal ones (the minimum-norm shares of Mas
+    & Kitts' Jacobian transpose, restricted to the pushes). Fed forward to each boat's
     surge, the fender gets the force the hybrid law asks of it, and the velocity law only
     corrects the motion.
 
-    Cutting the unbounded min-norm shares to [0, f_max] afterwards instead (this function
-    before) lost most of a large torque: the boat asked to pull let go and the one asked
-    beyond its reach gave what it had (6 of 10 marine trials converged against 10 of 10,
-    the same gains, seed 1). Meeting the torque exactly first (an equality, then the push)
-    did worse than the weights (9 and 7 of 10 on seeds 1 and 7): the push then swung to
-    one boat's reach and back with every heading correction.
+    The former shares (the unbounded min-norm solution, negatives cut to 0 afterwards)
+    asked the boat on the turning side for more than its reach when the torque was large
+    and gave less torque than these; at marine.toml's gains they converged about as well
+    (10/10 on seed 1, 9/10 on seed 7), at softer heading gains (k_h 6, k_omega 25) 6/10
+    against 10/10. Meeting the torque exactly first (an equality, then the push) did
+    worse than the weight (9/10 and 7/10 on seeds 1 and 7): the push swung to one boat's
+    reach and back with every heading correction.
 
-    >>> [round(f, 2) for f in fender_shares(1.5, 0.32, [-0.4, 0.0, 0.4], 1.7)]  # within reach
+    >>> [round(f, 2) for f in fender_shares(1.5, 0.32, [-0.4, 0.0, 0.4], 1.7, torque_priority=3.0)]
     [0.9, 0.5, 0.1]
-    >>> [round(f, 2) for f in fender_shares(1.5, 0.8, [-0.4, 0.0, 0.4], 1.7)]   # beyond: torque first
+    >>> [round(f, 2) for f in fender_shares(1.5, 0.8, [-0.4, 0.0, 0.4], 1.7, torque_priority=3.0)]
     [1.7, 0.0, 0.0]
-    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [0.1, 0.1, 0.1], 1.7)]    # no lever: shared
+    >>> [round(f, 4) for f in fender_shares(1.5, 2.0, [0.1, 0.1, 0.1], 1.7, torque_priority=3.0)]
     [0.5, 0.5, 0.5]
+
+    (within reach: as asked; beyond it: the turning side at its reach; no lever: shared.)
     """
     n = len(ys_m)
     if not (math.isfinite(f_x_n) and math.isfinite(f_max_n)) or f_max_n <= 0.0:
@@ -178,14 +182,18 @@ def fender_shares(f_x_n: float, t_z_nm: float, ys_m: list[float], f_max_n: float
         # boats estimated at one y (a tracker outlier) give the torque no lever: the push
         # alone, shared equally
         return equal
+    lo = min(f_min_n, max(0.0, f_x_n) / n, f_max_n)
+    if lo >= f_max_n:  # nothing to choose (BVLS needs lo < hi)
+        return [f_max_n] * n
     w = torque_priority / float(np.max(np.abs(ys)))
     lam = 0.1
-    lo = min(f_min_n, max(0.0, f_x_n) / n, f_max_n)
     a = np.vstack([np.ones(n), -w * ys, lam * np.eye(n)])
     b = np.concatenate([[f_x_n, w * t_z_nm], np.full(n, lam * f_x_n / n)])
     try:
         res = lsq_linear(a, b, bounds=(lo, f_max_n), method="bvls")
     except (ValueError, np.linalg.LinAlgError):  # absurd magnitudes: as above
+        return equal
+    if not np.all(np.isfinite(res.x)):
         return equal
     return [min(f_max_n, max(lo, float(x))) for x in res.x]
 
@@ -235,8 +243,8 @@ def marine_tick(node: ControllerNode, now_ns: int, box: Pose, robots: list[Pose]
     shares = ([0.0] * len(node.active) if out.path.done else
               fender_shares(float(out.tau_d[0]), float(out.tau_d[2]),
                             [float(r_obj[3 * k + 1]) for k in range(len(node.active))],
-                            mc.share_max_n, cfg.vessel.torque_priority,
-                            cfg.vessel.share_min_n))
+                            mc.share_max_n, torque_priority=cfg.vessel.torque_priority,
+                            f_min_n=cfg.vessel.share_min_n))
     for idx, i in enumerate(node.active):
         tau = boat_wrench((float(rdot[3 * idx]), float(rdot[3 * idx + 1]),
                            float(rdot[3 * idx + 2])), robots[idx], v_boats[idx],

@@ -138,11 +138,10 @@ def resim(data: bytes, node_name: str, overrides: list[str] | None = None,
                     restarts.setdefault(name, []).append(ev.stamp_ns)
     deliveries.sort()
     # the node's last output, not its driver's (the driver reports its totals at stop), nor
-    # its run events: on_stop's summary (a boat agent's) is stamped at the stop, and would
-    # have the replay run the timers due at that instant, which the driver did not
-    end_ns = max((t for k, outs in recorded.items()
-                  if not k.endswith(".driver") and "/events/" not in k
-                  for t, _ in outs), default=0)
+    # its run events at the stop: on_stop's summary (a boat agent's) is stamped then, and
+    # would have the replay run the timers due at that instant, which the driver did not
+    end_ns = max((t for k, outs in recorded.items() if not k.endswith(".driver")
+                  for t, _ in outs if not ("/events/" in k and t == stop_ns)), default=0)
     # replay: deliveries before timers at equal times (the simulation driver's rule)
     def epoch(sender: str, sent_ns: int) -> int:  # the session that published at sent_ns
         return SIM_EPOCH + bisect.bisect_right(restarts.get(sender, []), sent_ns)

@@ -472,8 +472,9 @@ class VesselControlConfig(VelocityGains):
     ``sigma_acc_mps2``, ``sigma_alpha_radps2``: the process noise of each boat's
     constant-velocity filter (a boat has no odometry; its velocity is the filter's);
     ``fender_ff`` adds the boat's fender reading to its surge (the contact force it
-    pushes against, measured); ``share_reach``, ``torque_priority``: the bound and the torque's weight of the
-    fender shares (:func:`offboard_controller.marine.fender_shares`)."""
+    pushes against, measured); ``share_reach``, ``torque_priority``, ``share_min_n``:
+    the upper bound, the torque's weight and the lower bound of the fender shares
+    (:func:`offboard_controller.marine.fender_shares`)."""
 
     sigma_acc_mps2: float = bounded(0.1, gt=0)
     sigma_alpha_radps2: float = bounded(0.1, gt=0)

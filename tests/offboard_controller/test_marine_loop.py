@@ -194,7 +194,7 @@ def test_fender_shares_stay_in_reach_and_give_the_torque_first(f_x: float, t_z: 
     of it, w = 3 / max |y| (0.76 for l = 0.3 m, max |y| = 0.5 m: the worst case here)."""
     from offboard_controller.marine import fender_shares
     ys, f_max = [y0 - 0.4, y0, y0 + 0.4], 1.7
-    f = fender_shares(f_x, t_z, ys, f_max)
+    f = fender_shares(f_x, t_z, ys, f_max, torque_priority=3.0)
     assert all(0.0 <= v <= f_max for v in f)
     torque = -sum(fi * yi for fi, yi in zip(f, ys))
     # the most torque of this sign: every boat whose push turns that way at full reach
@@ -209,21 +209,23 @@ def test_fender_shares_stay_in_reach_and_give_the_torque_first(f_x: float, t_z: 
 
 def test_every_boat_keeps_its_least_share_unless_the_push_is_smaller() -> None:
     """share_min_n: a boat keeps its fender loaded (its friction holds it on the stern)
-    while the others turn the barge; a push smaller than the boats' least shares is
-    shared equally, never raised."""
+    while the others turn the barge; when the push is smaller than the boats' least
+    shares, the floor drops to an equal share of it (the torque still raises one boat)."""
     from offboard_controller.marine import fender_shares
-    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7, f_min_n=0.2)
+    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7, torque_priority=3.0, f_min_n=0.2)
     assert min(f) == pytest.approx(0.2, abs=1e-6) and f[0] == pytest.approx(1.7, abs=1e-3)
-    assert fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7)[2] == pytest.approx(0.0, abs=1e-6)
-    low = fender_shares(0.3, 0.8, [-0.4, 0.0, 0.4], 1.7, f_min_n=0.2)
+    assert fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7,
+                          torque_priority=3.0)[2] == pytest.approx(0.0, abs=1e-6)
+    low = fender_shares(0.3, 0.8, [-0.4, 0.0, 0.4], 1.7, torque_priority=3.0, f_min_n=0.2)
     assert min(low) == pytest.approx(0.1, abs=1e-6)  # 0.3 N / 3: the push's own share
 
 
 def test_a_torque_beyond_the_unbounded_shares_is_given_by_the_turning_side() -> None:
-    """Cutting the min-norm shares afterwards (the former allocation) gave 0.59 of 0.8 N m
-    with a 1.96 N push; the bounded shares put the port boat at its reach alone."""
+    """Cutting the min-norm shares afterwards (the former allocation) asked the starboard
+    boat for 1.48 N and gave 0.59 of 0.8 N m with a 1.96 N push; the bounded shares put
+    it at its reach alone: 0.68 N m."""
     from offboard_controller.marine import fender_shares
-    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7)
+    f = fender_shares(1.44, 0.8, [-0.4, 0.0, 0.4], 1.7, torque_priority=3.0)
     assert f == pytest.approx([1.7, 0.0, 0.0], abs=1e-3)
     assert 0.4 * f[0] > 0.6
 
@@ -286,7 +288,7 @@ def test_fender_shares_never_raise_when_the_boats_share_one_y(y: float, f_x: flo
     """A tracker outlier can put the estimated boats on one y (A A^T singular): the push
     alone is shared, nothing raises, nothing is negative or NaN."""
     from offboard_controller.marine import fender_shares
-    f = fender_shares(f_x, t_z, [y, y + spread, y], 1.7)
+    f = fender_shares(f_x, t_z, [y, y + spread, y], 1.7, torque_priority=3.0)
     assert len(f) == 3 and all(math.isfinite(v) and v >= 0.0 for v in f)
     if not spread < 1e-3 or not math.isfinite(spread):
         return

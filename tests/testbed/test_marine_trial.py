@@ -29,9 +29,9 @@ def test_three_boats_push_the_barge_to_the_end_of_a_line() -> None:
 def test_the_boats_bring_the_barge_from_1_m_downwind_round_the_arc_into_the_band() -> None:
     """marine.toml's hardest start (trial 0: 1 m to the right, downwind of the current and
     the wind): the barge reaches the path, follows the 60 deg arc and ends on the last leg
-    within the band. It needs the torque the bounded fender shares give: with the shares
-    cut after an unbounded solve, or a stiff surge loop, this trial ended 1.1 m inside the
-    turn (the README's marine section)."""
+    within the band. It needs a heading loop sized to the pushers' small torque and the
+    torque in the shares: with the former heading gains (k_h 3, k_omega 45) it ends 1.2 m
+    inside the turn, with torque_priority 0 about 4 m off (the README's marine section)."""
     sc, pose = for_trial(load_scenario("deploy/scenarios/marine.toml"), 0)
     o = run_sim_trial(sc, pose, None, log=False)
     m = o.metrics
