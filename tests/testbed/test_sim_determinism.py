@@ -44,3 +44,17 @@ def test_log_holds_metadata_messages_and_link_decisions(tmp_path):
     assert "delivered" in actions and "dropped_loss" in actions  # the radio profile loses 2 %
     radio = [d for d in decisions if d.link.startswith("controller->robot") and d.action == "delivered"]
     assert 0.03 < sum(d.delay_s for d in radio) / len(radio) < 0.05
+
+
+def test_the_marine_scenario_gives_byte_identical_logs(tmp_path):
+    """The boats' loop (bounded-least-squares shares, seeded current, wind and waves, the
+    long-range radio's bursts) is as reproducible as the ground's: same scenario and seed,
+    same bytes."""
+    def run(name):
+        sc, pose = for_trial(load_scenario("deploy/scenarios/marine.toml", SHORT), 0)
+        out = tmp_path / f"{name}.mcap"
+        run_sim_trial(sc, pose, out, SHORT)
+        return out.read_bytes()
+    a, b = run("a"), run("b")
+    assert len(a) > 100_000
+    assert hashlib.sha256(a).hexdigest() == hashlib.sha256(b).hexdigest()
