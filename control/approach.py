@@ -249,7 +249,7 @@ def _crosses(a: Array, b: Array, m: Array, c: Array) -> NDArray[np.bool_]:
     num = (c - _EPS_M)[None, :] - a @ m.T
     den = d @ m.T
     pos, neg = den > 1e-12, den < -1e-12
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # masked below
         t = num / den
     hi = np.minimum(np.min(np.where(pos, t, np.inf), axis=1), 1.0)
     lo = np.maximum(np.max(np.where(neg, t, -np.inf), axis=1), 0.0)
