@@ -485,7 +485,9 @@ def cmd_resim(a: argparse.Namespace) -> int:
         print(f"testbed resim: {exc}", file=sys.stderr)
         return 2
     print(f"resim {a.node}: {rep.inputs} inputs replayed, {rep.outputs} outputs"
-          + (f", {rep.skipped_corrupted} corrupted copies skipped" if rep.skipped_corrupted else ""))
+          + (f", {rep.skipped_corrupted} corrupted copies skipped" if rep.skipped_corrupted else "")
+          + (f", {rep.uncovered} outputs after the end of a partly recorded journal not compared"
+             if rep.uncovered else ""))
     for key, kd in rep.keys.items():
         if kd.identical == kd.compared and not kd.missing:
             print(f"  {key}: {kd.compared} messages, identical")

@@ -59,6 +59,9 @@ class ResimReport:
     outputs: int
     skipped_corrupted: int
     keys: dict[str, KeyDiff]
+    # outputs after the end of a journal the recorder did not get whole (no "stop"
+    # entry: it stopped before the node's last batch): not compared, counted here
+    uncovered: int = 0
 
     @property
     def identical(self) -> bool:
@@ -283,5 +286,25 @@ def _resim_journal(data: bytes, node_name: str, overrides: list[str] | None,
         elif e.kind == "stop":
             emit(core.call("on_stop", t, node.on_stop, t), t)
     ordered = {k: [(t, d) for _, t, d in sorted(v)] for k, v in recorded.items()}
+    uncovered = 0
+    if entries[-1].kind != "stop":
+        ordered, uncovered = trim_uncovered(ordered, produced)
     return ResimReport(node_name, n_in, sum(len(v) for v in produced.values()), skipped,
-                       _compare(ordered, produced, times=False, t0_ns=t0_ns or 0))
+                       _compare(ordered, produced, times=False, t0_ns=t0_ns or 0), uncovered)
+
+
+def trim_uncovered(recorded: dict[str, list[tuple[int, bytes]]],
+                   produced: dict[str, list[tuple[int, bytes]]]
+                   ) -> tuple[dict[str, list[tuple[int, bytes]]], int]:
+    """A journal without its end: each key's recorded outputs beyond those the replayed
+    entries gave came from inputs the log does not hold; drop them and count them.
+
+    >>> trim_uncovered({"k": [(1, b"a"), (2, b"b"), (3, b"c")]}, {"k": [(1, b"a")]})
+    ({'k': [(1, b'a')]}, 2)
+    """
+    out, n = {}, 0
+    for key, outs in recorded.items():
+        keep = len(produced.get(key, []))
+        out[key] = outs[:keep]
+        n += max(0, len(outs) - keep)
+    return out, n
